@@ -1,4 +1,4 @@
-"""Friction laws $\mu(w)$ for the relative sliding speed $w \ge 0$ (THEORY.md section 2).
+r"""Friction laws $\mu(w)$ for the relative sliding speed $w \ge 0$ (THEORY.md section 2).
 
 Every law is a final `equinox.Module` under [`jaxfric.AbstractFrictionLaw`][]. Parameters
 are array fields, so `jax.grad`, `jax.jacfwd` and `jax.vmap` reach them. A law is written in
@@ -32,7 +32,7 @@ def _float_array(x):
 
 
 class AbstractFrictionLaw(eqx.Module):
-    """Base class of all friction laws.
+    r"""Base class of all friction laws.
 
     A friction law maps the magnitude of the relative velocity $w = v_0 - \dot x \ge 0$
     to a friction coefficient $\mu(w)$. Callers pass $|w|$; the direction of the friction
@@ -57,17 +57,17 @@ class AbstractFrictionLaw(eqx.Module):
         """
 
     def static_friction(self) -> Array:
-        """Static friction coefficient $\mu(0)$ (the stick limit)."""
+        r"""Static friction coefficient $\mu(0)$ (the stick limit)."""
         return self(jnp.zeros((), dtype=self._dtype()))
 
     def slope(self, w: ArrayLike) -> Array:
-        """Friction slope $d\mu/dw$ at `w` (elementwise, by forward-mode autodiff)."""
+        r"""Friction slope $d\mu/dw$ at `w` (elementwise, by forward-mode autodiff)."""
         w = _float_array(w)
         f = lambda s: self(s)  # noqa: E731
         return jnp.vectorize(jax.grad(f))(w)
 
     def derivatives(self, w: ArrayLike, order: int = 3) -> Array:
-        """Taylor derivatives $[\mu(w), \mu'(w), ..., \mu^{(order)}(w)]$ at a scalar `w`."""
+        r"""Taylor derivatives $[\mu(w), \mu'(w), ..., \mu^{(order)}(w)]$ at a scalar `w`."""
         w = _float_array(w)
         out = [self(w)]
         f = self.__call__

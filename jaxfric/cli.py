@@ -48,7 +48,14 @@ def _summary(osc) -> str:
     return "\n".join(lines)
 
 
+# Subcommand modules: each defines `register(subparsers)` that adds its parser(s) and sets
+# `func` to a function `(args) -> int`. Add one line per module here.
+COMMAND_MODULES = []
+
+
 def build_parser() -> argparse.ArgumentParser:
+    import importlib
+
     p = argparse.ArgumentParser(
         prog="jaxfric",
         description="Friction-induced vibration of the mass-on-a-belt oscillator.",
@@ -57,6 +64,8 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="analyse the paper's example (built-in defaults)")
     d.add_argument("--D", type=float, default=0.04, help="damping ratio (default 0.04)")
     d.set_defaults(func=_cmd_demo)
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
     return p
 
 

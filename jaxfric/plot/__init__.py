@@ -1,0 +1,7 @@
+"""Matplotlib figures for jaxfric (the only part of jaxfric that imports matplotlib).
+
+Each figure function takes data objects returned by the library (or a few arrays), draws on a
+given `ax` (or a new figure), and returns the matplotlib `Figure`.
+"""
+
+from ._common import save_figure as save_figure
