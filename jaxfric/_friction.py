@@ -390,8 +390,8 @@ class Tabulated(AbstractFrictionLaw):
         y0, y1 = y[i], y[i + 1]
         d0, d1 = d[i], d[i + 1]
         h = x1 - x0
-        t = (w - x0) / h
-        t_in = jnp.clip(t, 0.0, 1.0)
+        # no clip here: jnp.clip has a half gradient at its bounds, i.e. at the knots
+        t_in = (w - x0) / h
         h00 = (1 + 2 * t_in) * (1 - t_in) ** 2
         h10 = t_in * (1 - t_in) ** 2
         h01 = t_in**2 * (3 - 2 * t_in)

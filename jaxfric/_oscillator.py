@@ -10,6 +10,7 @@ with stick ($w = 0$) while $|\xi + 2 D V_0| \le \mu(0)$.
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike
@@ -251,7 +252,7 @@ class BeltOscillator(eqx.Module):
     def linear_stability(self) -> LinearStability:
         """Linear stability of steady sliding (eqs. 6-9); see [`jaxfric.LinearStability`][]."""
         k1 = 2.0 * self.D + self.friction_slope()
-        disc = (k1**2 - 4.0).astype(jnp.result_type(k1, jnp.complex64))
+        disc = jax.lax.complex(k1**2 - 4.0, jnp.zeros_like(k1))  # complex of k1's precision
         root = jnp.sqrt(disc)
         lam = jnp.stack([(-k1 + root) / 2, (-k1 - root) / 2])
         return LinearStability(
