@@ -63,6 +63,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
     d = sub.add_parser("demo", help="analyse the paper's example (built-in defaults)")
     d.add_argument("--D", type=float, default=0.04, help="damping ratio (default 0.04)")
+    d.add_argument(
+        "--out", default="jaxfric-output", help="folder for the figures (default ./jaxfric-output)"
+    )
+    d.add_argument("--quick", action="store_true", help="coarser grids, for CI (seconds)")
     d.set_defaults(func=_cmd_demo)
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
