@@ -43,6 +43,21 @@ from ._averaging import (
     UNSTABLE_NODE as UNSTABLE_NODE,
     VALID as VALID,
 )
+from ._fit import (
+    compare_laws as compare_laws,
+    fit_friction as fit_friction,
+    fit_trajectory as fit_trajectory,
+    FitResult as FitResult,
+    IdentifiabilityWarning as IdentifiabilityWarning,
+    initial_guess as initial_guess,
+    LawComparison as LawComparison,
+    load_friction_csv as load_friction_csv,
+    stability_consequences as stability_consequences,
+    StabilityConsequences as StabilityConsequences,
+    student_t_quantile as student_t_quantile,
+    TrajectoryFit as TrajectoryFit,
+    UncertainValue as UncertainValue,
+)
 from ._friction import (
     AbstractFrictionLaw as AbstractFrictionLaw,
     all_law_types as all_law_types,
