@@ -5,3 +5,4 @@ given `ax` (or a new figure), and returns the matplotlib `Figure`.
 """
 
 from ._common import save_figure as save_figure
+from ._phase import phase_portrait as phase_portrait, time_series as time_series
