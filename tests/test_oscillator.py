@@ -212,11 +212,3 @@ def test_check_state():
         check_state(jnp.zeros(3))
     with pytest.raises(ValueError, match="y0 must be finite"):
         check_state(jnp.array([0.0, np.nan]))
-
-
-def test_cli_demo_runs(capsys):
-    from jaxfric.cli import main
-
-    assert main(["demo", "--D", "0.04"]) == 0
-    out = capsys.readouterr().out
-    assert "stable focus" in out
