@@ -1338,7 +1338,9 @@ def fit_trajectory(
 
     def model(theta):
         o = osc0.replace(**{k: theta[i] for i, k in enumerate(params)})
-        sol = jf.simulate(o, y0_j, t1, dt=dt, switch=switch, eps=eps, solver=solver, saveat=saveat)
+        sol = jf.simulate(
+            o, y0_j, t1, dt=dt, switch=switch, eps=eps, solver=solver, saveat=saveat, kind="lax"
+        )
         return sol.ys
 
     def resid_theta(theta):
@@ -1352,9 +1354,9 @@ def fit_trajectory(
         return _to_natural(u, kinds, lo, hi, scale, ref)
 
     if rtol is None:
-        rtol = 1e-8
+        rtol = 1e-6
     if atol is None:
-        atol = 1e-10
+        atol = 1e-8
 
     @jax.jit
     def run(u0):

@@ -17,6 +17,7 @@ def _enable_x64() -> None:
 # `func` to a function `(args) -> int`. Add one line per module here.
 COMMAND_MODULES = [
     "jaxfric._cli_demo",
+    "jaxfric._cli_fit",
 ]
 
 

@@ -5,4 +5,5 @@ given `ax` (or a new figure), and returns the matplotlib `Figure`.
 """
 
 from ._common import save_figure as save_figure
+from ._fit import fit_figure as fit_figure
 from ._phase import phase_portrait as phase_portrait, time_series as time_series
