@@ -1,0 +1,29 @@
+"""Basins of attraction (DESIGN.md "Basins"): exact labels, fractions, sweeps, checkpoints.
+
+Files: `_codes` (label constants), `_kernel` (SoA lane step with the exact switch),
+`_classify` (work-queue labelling loops: brute force and the fast section path),
+`_attractors` (return map, cycles, stick-exit orbit, interval table), `_runner` (`basins`:
+grids, samples, chunks, shards, checkpoints, processes), `_io` (save/load), `_sweep`.
+"""
+
+from ._attractors import (
+    Attractors as Attractors,
+    find_attractors as find_attractors,
+    return_map_numeric as return_map_numeric,
+    SlidingCycle as SlidingCycle,
+    StickSlipOrbit as StickSlipOrbit,
+)
+from ._codes import (
+    DIVERGED as DIVERGED,
+    label_name as label_name,
+    SLIDING_CYCLE as SLIDING_CYCLE,
+    STEADY_SLIDING as STEADY_SLIDING,
+    STICK_SLIP as STICK_SLIP,
+    UNRESOLVED as UNRESOLVED,
+)
+from ._runner import (
+    basin_grid as basin_grid,
+    BasinMap as BasinMap,
+    basins as basins,
+    UniformSamples as UniformSamples,
+)

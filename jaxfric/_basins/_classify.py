@@ -1,0 +1,135 @@
+r"""The labelling loops: a work queue of lanes inside one `lax.while_loop`.
+
+Two classifiers share the lane kernel ([`_kernel.step`][]) and the queue:
+
+- `"brute"` (the reference): integrate with the exact switch and stop a trajectory as soon as
+  it is classified: it sticks (label of the stick-exit orbit's fate), it converged to steady
+  sliding (distance to $(\xi_S, 0)$ below `fp_tol` and decreasing, steady sliding linearly
+  stable), or its section amplitude came within `cycle_tol` of a stable sliding cycle.
+- `"fast"`: the same integration, but a trajectory is labelled at its first return to the
+  section $\xi' = 0,\ \xi > \xi_S$ with amplitude $A < A_\text{stick}$ by the interval table
+  of the monotone return map (or at its first stick).
+
+Lanes that finish write their label and pull the next initial state by index (a cumulative
+sum over the finished lanes), so long and short trajectories share the lanes.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array
+
+from . import _kernel as K
+from ._codes import _CONTINUE, _NOT_DONE, DIVERGED, STEADY_SLIDING, UNRESOLVED
+
+
+MAX_CYCLES = 8
+
+
+class Tables(eqx.Module):
+    """Everything the classifiers need, as arrays (so a parameter sweep does not recompile)."""
+
+    dt: Array
+    t_max: Array
+    r_max: Array
+    fp_stable: Array
+    fp_tol: Array
+    a_stick: Array
+    bounds: Array  # (MAX_CYCLES,) cycle section amplitudes, ascending, padded with +inf
+    interval_labels: Array  # (MAX_CYCLES + 1,) label of (bounds[k-1], bounds[k]) (CONTINUE ok)
+    cycle_labels: Array  # (MAX_CYCLES,) label of each cycle if stable, else CONTINUE
+    cycle_tol: Array  # (MAX_CYCLES,)
+    stick_label: Array  # label of every trajectory that sticks
+
+
+def _classify(method: str, tb: Tables, old: K.Lanes, new: K.Lanes, ev: K.StepEvents, osc):
+    xs = osc.steady_state()
+    r0 = jnp.hypot(old.xi - xs, old.v)
+    r1 = jnp.hypot(new.xi - xs, new.v)
+    finite = jnp.isfinite(new.xi) & jnp.isfinite(new.v) & jnp.isfinite(new.t)
+    diverged = (~finite) | (r1 > tb.r_max)
+    fp = tb.fp_stable & (r1 < tb.fp_tol) & (r1 < r0)
+    A = ev.amplitude
+    if method == "brute":
+        diff = jnp.abs(A[:, None] - tb.bounds[None, :])
+        hit = (diff < tb.cycle_tol[None, :]) & (tb.cycle_labels[None, :] != _CONTINUE)
+        k = jnp.argmax(hit, axis=1)
+        sec_label = jnp.where(jnp.any(hit, axis=1), tb.cycle_labels[k], _CONTINUE)
+    elif method == "fast":
+        k = jnp.searchsorted(tb.bounds, jnp.maximum(A, 0.0))
+        sec_label = jnp.where(A < tb.a_stick, tb.interval_labels[k], _CONTINUE)
+    else:  # pragma: no cover
+        raise ValueError(method)
+    sec_done = ev.section & (sec_label != _CONTINUE)
+    timeout = new.t >= tb.t_max
+    label = jnp.full(r1.shape, _NOT_DONE, jnp.int32)
+    label = jnp.where(timeout, UNRESOLVED, label)
+    label = jnp.where(fp, STEADY_SLIDING, label)
+    label = jnp.where(sec_done, sec_label, label)
+    label = jnp.where(ev.stuck, tb.stick_label, label)
+    label = jnp.where(diverged, DIVERGED, label)
+    return label
+
+
+def _pre_label(osc, tb: Tables, xi, v):
+    """Labels known before integrating: on the stick segment, exactly at the steady state, or
+    non-finite."""
+    xs = osc.steady_state()
+    on_stick = (v == osc.V0) & osc.can_stick(xi)
+    lab = jnp.full(xi.shape, _NOT_DONE, jnp.int32)
+    lab = jnp.where((xi == xs) & (v == 0), STEADY_SLIDING, lab)
+    lab = jnp.where(on_stick, tb.stick_label, lab)
+    lab = jnp.where(~(jnp.isfinite(xi) & jnp.isfinite(v)), DIVERGED, lab)
+    return lab
+
+
+def label_states(
+    osc, tb: Tables, xi0: Array, v0: Array, *, method: str, lanes: int, use_pre: bool = True
+):
+    """Label the states `(xi0[k], v0[k])` with a lane work queue. Traceable (call under jit).
+
+    **Returns:** `(labels (n,) int32, iterations)`.
+    """
+    n = xi0.shape[0]
+    L = min(lanes, n)
+    dtype = xi0.dtype
+
+    def load(idx):
+        ii = jnp.clip(idx, 0, n - 1)
+        xi, v = xi0[ii], v0[ii]
+        ln = K.make_lanes(osc, xi, v, tb.dt)
+        pre = _pre_label(osc, tb, xi, v) if use_pre else jnp.full(xi.shape, _NOT_DONE, jnp.int32)
+        return ln, pre
+
+    idx0 = jnp.arange(L, dtype=jnp.int32)
+    ln0, pre0 = load(idx0)
+    labels0 = jnp.full((n,), UNRESOLVED, jnp.int32)
+
+    def cond(c):
+        _, idx, _, _, _, _ = c
+        return jnp.any(idx < n)
+
+    def body(c):
+        ln, idx, pre, nxt, labels, it = c
+        new, ev = K.step(osc, ln, tb.dt)
+        lab = _classify(method, tb, ln, new, ev, osc)
+        lab = jnp.where(pre != _NOT_DONE, pre, lab)
+        active = idx < n
+        done = active & (lab != _NOT_DONE)
+        labels = labels.at[jnp.where(done, idx, n)].set(lab, mode="drop")
+        rank = jnp.cumsum(done.astype(jnp.int32)) - 1
+        nid = nxt + rank
+        take = done & (nid < n)
+        fresh, fpre = load(nid)
+        new = K.where_lanes(take, fresh, new)
+        pre = jnp.where(take, fpre, jnp.where(done, _NOT_DONE, pre))
+        idx = jnp.where(done, jnp.where(take, nid, n), idx)
+        nxt = nxt + jnp.sum(done, dtype=jnp.int32)
+        return new, idx, pre, nxt, labels, it + 1
+
+    c0 = (ln0, idx0, pre0, jnp.asarray(L, jnp.int32), labels0, jnp.asarray(0, jnp.int32))
+    _, _, _, _, labels, it = jax.lax.while_loop(cond, body, c0)
+    del dtype
+    return labels, it

@@ -1,0 +1,673 @@
+r"""`jaxfric.basins`: grids and samples, chunking, sharding, checkpoints, several processes.
+
+How a run is organised:
+
+1. The attractors and the section's interval table are found once ([`jaxfric.find_attractors`][]).
+2. The initial states are numbered `0 .. n-1` (a grid in C order: state `i * nv + j` is
+   `(xg[i], vg[j])`; samples by their index) and cut into chunks of `chunk_size` states. A chunk
+   is built on the host only when it is labelled, so memory stays bounded by the chunk size
+   (plus one int8 label per state).
+3. Each chunk is padded to a multiple of the number of local devices and sharded over them
+   (`jax.sharding.Mesh` + `jax.shard_map`: every device runs its own lane work queue on its
+   share). With `XLA_FLAGS=--xla_force_host_platform_device_count=2` a CPU has two devices.
+4. With `checkpoint=path`, every finished chunk is written to `path/chunk_<i>.npy` atomically
+   (temporary file, then `os.replace`), next to a `manifest.json` holding a hash of everything
+   that determines the labels (parameters, grid, method, step, horizon, chunk size). The same
+   call again resumes: chunks already on disk are loaded, not recomputed. A checkpoint made
+   for other inputs raises `ValueError`.
+5. Several processes (`jax.distributed`): start every process with the same arguments after
+   `jax.distributed.initialize(coordinator_address=..., num_processes=P, process_id=p)`.
+   Process `p` labels the chunks `i` with `i % P == p`; then every process gathers the full
+   map: from the shared checkpoint directory when one is given (after a barrier), otherwise by
+   `jax.experimental.multihost_utils.process_allgather`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sys
+import tempfile
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+
+from ._attractors import Attractors, find_attractors
+from ._classify import label_states
+from ._codes import label_name, STEADY_SLIDING, UNRESOLVED
+
+
+_FORMAT = "jaxfric-basins-checkpoint/1"
+_SAMPLE_BLOCK = 65536
+
+
+# ----------------------------------------------------------------------------- inputs
+class UniformSamples(eqx.Module):
+    r"""Uniform random initial states in a box, reproducible from a seed.
+
+    Sample `k` depends only on `(seed, k)` (blocks of 65536 from `numpy.random.default_rng([seed,
+    block])`), so any chunking gives the same states.
+
+    **Arguments:**
+
+    - `n`: number of samples (> 0).
+    - `x_range`: `(lo, hi)` of the position ($\xi$, or $x$ in m with `coordinates="physical"`).
+    - `v_range`: `(lo, hi)` of the velocity ($\xi'$, or $\dot x$ in m/s).
+    - `seed`: integer seed.
+    """
+
+    n: int = eqx.field(static=True)
+    x_range: tuple = eqx.field(static=True)
+    v_range: tuple = eqx.field(static=True)
+    seed: int = eqx.field(static=True, default=0)
+
+    def __check_init__(self):
+        if int(self.n) <= 0:
+            raise ValueError(f"UniformSamples.n must be a positive integer, got {self.n}")
+        for name, r in (("x_range", self.x_range), ("v_range", self.v_range)):
+            if len(r) != 2 or not (np.isfinite(r[0]) and np.isfinite(r[1]) and r[1] > r[0]):
+                raise ValueError(f"UniformSamples.{name} must be (lo, hi) with lo < hi, got {r}")
+
+    def states(self, start: int, stop: int) -> np.ndarray:
+        """Samples `start .. stop-1` as an `(stop - start, 2)` array (input coordinates)."""
+        out = []
+        b0, b1 = start // _SAMPLE_BLOCK, (stop - 1) // _SAMPLE_BLOCK
+        for b in range(b0, b1 + 1):
+            rng = np.random.default_rng([int(self.seed), b])
+            u = rng.random((_SAMPLE_BLOCK, 2))
+            lo = max(start, b * _SAMPLE_BLOCK) - b * _SAMPLE_BLOCK
+            hi = min(stop, (b + 1) * _SAMPLE_BLOCK) - b * _SAMPLE_BLOCK
+            out.append(u[lo:hi])
+        u = np.concatenate(out)
+        x = self.x_range[0] + (self.x_range[1] - self.x_range[0]) * u[:, 0]
+        v = self.v_range[0] + (self.v_range[1] - self.v_range[0]) * u[:, 1]
+        return np.stack([x, v], -1)
+
+
+def basin_grid(osc, shape=(256, 256), *, x_range=None, v_range=None):
+    r"""A default grid `(xg, vg)` (dimensionless) around steady sliding, covering the stick line.
+
+    Default ranges: $\xi \in \xi_S \pm 1.25 R$ and $\xi' \in [-1.25 R, V_0 + 0.25 R]$ with
+    $R = \max(V_0, |\mu(0) - 2 D V_0 - \xi_S|)$.
+
+    **Returns:** `(xg, vg)`, 1-D numpy arrays of lengths `shape`.
+    """
+    nx, nv = (int(shape[0]), int(shape[1]))
+    if nx < 1 or nv < 1:
+        raise ValueError(f"shape must be two positive integers, got {shape}")
+    xs, V0 = float(osc.steady_state()), float(osc.V0)
+    R = max(V0, abs(float(osc.mu_static - 2 * osc.D * osc.V0) - xs))
+    if x_range is None:
+        x_range = (xs - 1.25 * R, xs + 1.25 * R)
+    if v_range is None:
+        v_range = (-1.25 * R, V0 + 0.25 * R)
+    return np.linspace(*x_range, nx), np.linspace(*v_range, nv)
+
+
+class _Spec:
+    """The initial states: kind, how to build states start..stop (dimensionless), a hash."""
+
+    def __init__(self, osc, grid_or_samples, coordinates):
+        if coordinates not in ("dimensionless", "physical"):
+            raise ValueError(
+                f"coordinates must be 'dimensionless' or 'physical', got {coordinates!r}"
+            )
+        self.coordinates = coordinates
+        phys = coordinates == "physical"
+        if phys and osc.scales is None:
+            raise ValueError(
+                "coordinates='physical' needs an oscillator with physical scales "
+                "(BeltOscillator.from_physical or paper_example)"
+            )
+        self.osc = osc
+        g = grid_or_samples
+        self.xg = self.vg = self.states_in = self.samples = None
+        if isinstance(g, UniformSamples):
+            self.kind = "samples"
+            self.samples = g
+            self.n = int(g.n)
+            self.shape = (self.n,)
+            h = ["samples", g.n, list(g.x_range), list(g.v_range), g.seed]
+        elif isinstance(g, tuple | list) and len(g) == 2 and np.ndim(g[0]) == 1:
+            self.kind = "grid"
+            xg = np.asarray(g[0], float)
+            vg = np.asarray(g[1], float)
+            if xg.size < 1 or vg.size < 1 or np.ndim(g[1]) != 1:
+                raise ValueError("grid must be a tuple (xg, vg) of non-empty 1-D arrays")
+            if not (np.all(np.isfinite(xg)) and np.all(np.isfinite(vg))):
+                raise ValueError("grid axes must be finite")
+            self.xg_in, self.vg_in = xg, vg
+            if phys:
+                sc = osc.scales
+                xg = xg / float(sc.L)
+                vg = vg / float(sc.velocity)
+            self.xg, self.vg = xg, vg
+            self.n = xg.size * vg.size
+            self.shape = (xg.size, vg.size)
+            h = ["grid", xg.tobytes().hex(), vg.tobytes().hex()]
+        else:
+            s = np.asarray(g, float)
+            if s.ndim != 2 or s.shape[-1] != 2 or s.shape[0] < 1:
+                raise ValueError(
+                    "grid_or_samples must be a grid (xg, vg), a jaxfric.UniformSamples, or an "
+                    f"(n, 2) array of states; got shape {s.shape}"
+                )
+            if not np.all(np.isfinite(s)):
+                raise ValueError("initial states must be finite")
+            self.kind = "states"
+            self.states_in = s
+            self.n = s.shape[0]
+            self.shape = (self.n,)
+            h = ["states", hashlib.sha256(s.tobytes()).hexdigest()]
+        self.hash_items = h + [coordinates]
+
+    def _to_nd(self, s):
+        if self.coordinates == "physical":
+            sc = self.osc.scales
+            return np.stack([s[:, 0] / float(sc.L), s[:, 1] / float(sc.velocity)], -1)
+        return s
+
+    def states(self, start, stop) -> np.ndarray:
+        if self.kind == "grid":
+            k = np.arange(start, stop)
+            nv = self.vg.size
+            return np.stack([self.xg[k // nv], self.vg[k % nv]], -1)
+        if self.kind == "samples":
+            return self._to_nd(self.samples.states(start, stop))
+        return self._to_nd(self.states_in[start:stop])
+
+
+def _osc_description(osc) -> dict:
+    law = osc.law
+    return {
+        "D": float(osc.D),
+        "V0": float(osc.V0),
+        "law": type(law).__name__,
+        "law_parameters": {k: np.asarray(v).tolist() for k, v in law.parameters().items()},
+        "steady_state": float(osc.steady_state()),
+        "mu_static": float(osc.mu_static),
+        "scales": None
+        if osc.scales is None
+        else {k: float(getattr(osc.scales, k)) for k in ("m", "c", "d", "N", "v0")},
+    }
+
+
+# ----------------------------------------------------------------------------- result
+class BasinMap(eqx.Module):
+    r"""A basin map: one label per initial state, with its coordinates and parameters.
+
+    **Fields:**
+
+    - `labels`: int8 array, shape `(nx, nv)` for a grid (`labels[i, j]` belongs to
+      `(xg[i], vg[j])`), `(n,)` for samples or explicit states. Codes: [`jaxfric.STEADY_SLIDING`][],
+      [`jaxfric.STICK_SLIP`][], `SLIDING_CYCLE + k`, [`jaxfric.DIVERGED`][], [`jaxfric.UNRESOLVED`][].
+    - `kind`: `"grid"`, `"samples"` or `"states"`.
+    - `xg`, `vg`: the grid axes, dimensionless (None unless a grid).
+    - `states`: `(n, 2)` dimensionless initial states (None for a grid).
+    - `coordinates`: the coordinates the input was given in (`"dimensionless"`/`"physical"`).
+    - `parameters`: dict describing the oscillator (D, V0, law and its parameters, scales).
+    - `osc`: the [`jaxfric.BeltOscillator`][].
+    - `attractors`: the [`jaxfric.Attractors`][] used (fixed point, cycles, stick-slip orbit).
+    - `method`, `info` (timings, chunks computed/loaded by this process, lane iterations).
+    """
+
+    labels: np.ndarray
+    kind: str
+    xg: np.ndarray | None
+    vg: np.ndarray | None
+    states: np.ndarray | None
+    coordinates: str
+    parameters: dict
+    osc: object
+    attractors: Attractors
+    method: str
+    info: dict
+
+    @property
+    def n(self) -> int:
+        return int(self.labels.size)
+
+    @property
+    def fractions(self) -> dict:
+        """`{label: fraction of the initial states}` (area fractions of the box for a grid)."""
+        labs, counts = np.unique(self.labels, return_counts=True)
+        return {int(k): float(c) / self.n for k, c in zip(labs, counts)}
+
+    @property
+    def fraction_stderr(self) -> dict:
+        r"""Bernoulli standard errors $\sqrt{p (1 - p) / n}$ of the fractions for sampled states
+        (`kind == "samples"`); `nan` for a grid or explicit states (not a random sample)."""
+        fr = self.fractions
+        if self.kind != "samples":
+            return {k: float("nan") for k in fr}
+        return {k: float(np.sqrt(p * (1 - p) / self.n)) for k, p in fr.items()}
+
+    def fraction(self, label: int) -> float:
+        """Fraction of the states with `label` (0 if absent)."""
+        return self.fractions.get(int(label), 0.0)
+
+    def _all_states(self) -> np.ndarray:
+        if self.kind == "grid":
+            X, Vv = np.meshgrid(self.xg, self.vg, indexing="ij")
+            return np.stack([X.ravel(), Vv.ravel()], -1)
+        return self.states
+
+    @property
+    def min_disturbance(self) -> float:
+        r"""Smallest distance $\sqrt{(\xi - \xi_S)^2 + \xi'^2}$ from steady sliding of a
+        labelled state that does *not* go to steady sliding (resolution-limited; `inf` if
+        every state goes to steady sliding). See also `min_disturbance_exact`."""
+        d, _ = self._min_dist()
+        return d
+
+    @property
+    def min_disturbance_state(self) -> np.ndarray:
+        """The labelled state attaining `min_disturbance` (dimensionless), or NaNs."""
+        _, s = self._min_dist()
+        return s
+
+    def _min_dist(self):
+        lab = self.labels.ravel()
+        other = (lab != STEADY_SLIDING) & (lab != UNRESOLVED)
+        if not other.any():
+            return float("inf"), np.full(2, np.nan)
+        xs = self.attractors.steady_state[0]
+        if self.kind == "grid":
+            # per row min without building all states
+            best, arg = np.inf, None
+            L = self.labels != STEADY_SLIDING
+            L &= self.labels != UNRESOLVED
+            v2 = self.vg**2
+            for i in range(self.xg.size):
+                if not L[i].any():
+                    continue
+                dd = (self.xg[i] - xs) ** 2 + np.where(L[i], v2, np.inf)
+                j = int(np.argmin(dd))
+                if dd[j] < best:
+                    best, arg = dd[j], (self.xg[i], self.vg[j])
+            return float(np.sqrt(best)), np.array(arg)
+        s = self.states[other]
+        dd = (s[:, 0] - xs) ** 2 + s[:, 1] ** 2
+        j = int(np.argmin(dd))
+        return float(np.sqrt(dd[j])), s[j]
+
+    @property
+    def min_disturbance_exact(self) -> float:
+        r"""Distance from steady sliding to the boundary of its basin, from the computed orbits:
+        when steady sliding is stable and enclosed by an unstable sliding cycle (the subcritical
+        case of the paper), the smallest distance from $(\xi_S, 0)$ to that cycle's orbit; 0 if
+        steady sliding is unstable; `inf` if everything found goes to steady sliding."""
+        att = self.attractors
+        if not att.steady_stable:
+            return 0.0
+        if len(att.interval_labels) and att.interval_labels[0] != STEADY_SLIDING:
+            return 0.0
+        if not att.cycles:
+            return float("inf") if att.stick_slip.fate == STEADY_SLIDING else float("nan")
+        orb = att.cycles[0].orbit
+        xs = att.steady_state[0]
+        return float(np.min(np.hypot(orb[:, 0] - xs, orb[:, 1])))
+
+    def summary(self) -> str:
+        """A short text summary (fractions with standard errors, attractors)."""
+        lines = [
+            f"basin map ({self.kind}, {self.n} states, method {self.method}): "
+            f"D = {self.parameters['D']:.6g}, V0 = {self.parameters['V0']:.6g}, "
+            f"law = {self.parameters['law']}"
+        ]
+        se = self.fraction_stderr
+        for k, p in sorted(self.fractions.items()):
+            e = "" if not np.isfinite(se[k]) else f" +- {se[k]:.4f}"
+            lines.append(f"  {label_name(k):>16s} ({k:2d}): {p:.4f}{e}")
+        att = self.attractors
+        lines.append(
+            f"  steady state xi_S = {att.steady_state[0]:.6g} "
+            f"({'stable' if att.steady_stable else 'unstable'})"
+        )
+        for c in att.cycles:
+            lines.append(
+                f"  sliding cycle A = {c.section_amplitude:.6g}, T = {c.period:.6g}, "
+                f"multiplier {c.multiplier:.6g} ({'stable' if c.stable else 'unstable'})"
+            )
+        ss = att.stick_slip
+        if ss.exists:
+            lines.append(
+                f"  stick-slip cycle: period {ss.period:.6g}, stick time {ss.stick_time:.6g}"
+            )
+        else:
+            lines.append(f"  no stick-slip cycle; sticking states go to {label_name(ss.fate)}")
+        lines.append(
+            f"  minimal disturbance: {self.min_disturbance:.6g} (map), "
+            f"{self.min_disturbance_exact:.6g} (boundary orbit)"
+        )
+        return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------- labeller
+_LABELLERS: dict = {}
+
+
+def _labeller(method, lanes, devices):
+    key = (method, lanes, tuple(d.id for d in devices))
+    if key in _LABELLERS:
+        return _LABELLERS[key]
+
+    def local(osc, tb, xi, v):
+        lab, it = label_states(osc, tb, xi, v, method=method, lanes=lanes)
+        return lab.astype(jnp.int8), it[None]
+
+    if len(devices) > 1:
+        mesh = Mesh(np.asarray(devices), ("d",))
+        body = jax.shard_map(
+            local,
+            mesh=mesh,
+            in_specs=(P(), P(), P("d"), P("d")),
+            out_specs=(P("d"), P("d")),
+            check_vma=False,
+        )
+        sharding = NamedSharding(mesh, P("d"))
+    else:
+        body = local
+        sharding = None
+    fn = (eqx.filter_jit(body), sharding)
+    _LABELLERS[key] = fn
+    return fn
+
+
+# ----------------------------------------------------------------------------- checkpoint
+def _atomic_write_bytes(path, data: bytes):
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp_", suffix=os.path.basename(path))
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+
+
+def _atomic_save_npy(path, arr):
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, arr)
+    _atomic_write_bytes(path, buf.getvalue())
+
+
+def _chunk_path(folder, i):
+    return os.path.join(folder, f"chunk_{i:06d}.npy")
+
+
+def _prepare_checkpoint(folder, manifest):
+    os.makedirs(folder, exist_ok=True)
+    mpath = os.path.join(folder, "manifest.json")
+    if os.path.exists(mpath):
+        with open(mpath) as f:
+            old = json.load(f)
+        if old.get("format") != _FORMAT or old.get("hash") != manifest["hash"]:
+            diff = [
+                k
+                for k in manifest["inputs"]
+                if old.get("inputs", {}).get(k) != manifest["inputs"][k]
+            ]
+            raise ValueError(
+                f"checkpoint {folder!r} belongs to a different basin computation "
+                f"(differs in: {', '.join(diff) or 'format'}); use another checkpoint "
+                "directory or delete this one"
+            )
+        return
+    try:
+        _atomic_write_bytes(mpath, json.dumps(manifest, indent=1).encode())
+    except FileExistsError:  # pragma: no cover
+        pass
+
+
+def _load_chunk(folder, i, size):
+    p = _chunk_path(folder, i)
+    if not os.path.exists(p):
+        return None
+    try:
+        a = np.load(p)
+    except Exception:  # a damaged file is recomputed
+        return None
+    return a if a.shape == (size,) else None
+
+
+class _Progress:
+    def __init__(self, total, enabled, label="basins"):
+        self.total, self.enabled, self.label = total, enabled, label
+        self.t0 = time.perf_counter()
+        self.done = 0
+
+    def update(self, k=1):
+        self.done += k
+        if not self.enabled:
+            return
+        frac = self.done / max(self.total, 1)
+        el = time.perf_counter() - self.t0
+        eta = el / frac * (1 - frac) if frac > 0 else float("nan")
+        bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
+        sys.stderr.write(
+            f"\r{self.label} [{bar}] {self.done}/{self.total} chunks {el:6.1f}s eta {eta:6.1f}s"
+        )
+        if self.done >= self.total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+# ----------------------------------------------------------------------------- entry
+def basins(
+    osc,
+    grid_or_samples,
+    *,
+    method: str = "fast",
+    coordinates: str = "dimensionless",
+    dt: float = 0.05,
+    t_max: float = 20000.0,
+    chunk_size: int = 65536,
+    lanes: int = 4096,
+    devices=None,
+    checkpoint: str | os.PathLike | None = None,
+    progress: bool | None = None,
+    attractors: Attractors | None = None,
+    cycles=None,
+    on_chunk=None,
+) -> BasinMap:
+    r"""Label initial states by the attractor they go to (THEORY.md section 7; DESIGN "Basins").
+
+    **Arguments:**
+
+    - `osc`: a [`jaxfric.BeltOscillator`][] with concrete scalar parameters.
+    - `grid_or_samples`: a grid `(xg, vg)` of two 1-D arrays (label `[i, j]` is for
+      `(xg[i], vg[j])`), a [`jaxfric.UniformSamples`][], or an `(n, 2)` array of states.
+    - `method`: `"fast"` (default: labelled at the first return to the section by the interval
+      table of the monotone return map, or at the first stick) or `"brute"` (the reference:
+      integrate until converged to steady sliding / within tolerance of a stable sliding cycle,
+      or stuck). Both use the exact Filippov switch and give the same labels.
+    - `coordinates`: `"dimensionless"` ($\xi$, $\xi'$) or `"physical"` ($x$ in m, $\dot x$ in
+      m/s; needs an oscillator built with physical scales).
+    - `dt`: RK4 step (dimensionless time); `t_max`: horizon per trajectory, beyond it
+      `UNRESOLVED`.
+    - `chunk_size`: states per chunk (memory bound; results are written chunk by chunk).
+    - `lanes`: lanes of the work queue per device.
+    - `devices`: devices to shard each chunk over (default: `jax.local_devices()`).
+    - `checkpoint`: a directory for chunk files and the manifest; a second identical call
+      resumes. Needed for, or shared by, several `jax.distributed` processes.
+    - `progress`: stderr progress bar (default: when stderr is a terminal and there are several
+      chunks).
+    - `attractors`: reuse the result of [`jaxfric.find_attractors`][] (same `dt`).
+    - `cycles`: known cycle section amplitudes (e.g. from `jf.find_limit_cycles`), polished on
+      the numerical return map.
+    - `on_chunk`: optional callback `on_chunk(i, labels)` after chunk `i` is labelled here.
+
+    **Returns:** a [`jaxfric.BasinMap`][].
+
+    !!! example
+
+        ```python
+        osc = jf.BeltOscillator.paper_example(D=0.04)
+        bm = jf.basins(osc, jf.basin_grid(osc, (128, 128)))
+        bm.fractions[jf.STICK_SLIP], bm.min_disturbance_exact
+        ```
+    """
+    if method not in ("fast", "brute"):
+        raise ValueError(f"method must be 'fast' or 'brute', got {method!r}")
+    for name, val in (("dt", dt), ("t_max", t_max)):
+        if not (np.isfinite(val) and val > 0):
+            raise ValueError(f"{name} must be a positive finite number, got {val}")
+    if int(chunk_size) < 1:
+        raise ValueError(f"chunk_size must be a positive integer, got {chunk_size}")
+    if int(lanes) < 1:
+        raise ValueError(f"lanes must be a positive integer, got {lanes}")
+    for name in ("D", "V0"):
+        if np.ndim(getattr(osc, name)) != 0:
+            raise ValueError(
+                f"basins needs a scalar oscillator; osc.{name} has shape "
+                f"{np.shape(getattr(osc, name))}"
+            )
+    t_start = time.perf_counter()
+    spec = _Spec(osc, grid_or_samples, coordinates)
+    if attractors is None:
+        attractors = find_attractors(osc, method=method, dt=dt, t_max=t_max, cycles=cycles)
+    elif abs(attractors.dt - dt) > 0 or attractors.t_max != t_max:
+        raise ValueError("attractors were computed with another dt/t_max than this call")
+    t_att = time.perf_counter() - t_start
+    tb = attractors.tables(osc)
+
+    devices = list(jax.local_devices() if devices is None else devices)
+    nd = len(devices)
+    chunk_size = int(min(int(chunk_size), spec.n))
+    csize = nd * -(-chunk_size // nd)  # padded chunk length, multiple of the device count
+    n_chunks = -(-spec.n // chunk_size)
+    lanes_dev = int(min(int(lanes), csize // nd))
+    fn, sharding = _labeller(method, lanes_dev, devices)
+
+    pc, pi = jax.process_count(), jax.process_index()
+    mine = [i for i in range(n_chunks) if i % pc == pi]
+
+    desc = _osc_description(osc)
+    inputs = {
+        "oscillator": json.dumps(desc, sort_keys=True),
+        "states": json.dumps(spec.hash_items),
+        "method": method,
+        "dt": repr(float(dt)),
+        "t_max": repr(float(t_max)),
+        "chunk_size": str(chunk_size),
+        "n_states": str(spec.n),
+        "dtype": str(jnp.result_type(osc.D)),
+    }
+    h = hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
+    folder = None if checkpoint is None else os.fspath(checkpoint)
+    if folder is not None:
+        if pi == 0:
+            _prepare_checkpoint(
+                folder, {"format": _FORMAT, "hash": h, "inputs": inputs, "n_chunks": n_chunks}
+            )
+        if pc > 1:
+            from jax.experimental import multihost_utils
+
+            multihost_utils.sync_global_devices("jaxfric.basins.manifest")
+            if pi != 0:
+                _prepare_checkpoint(
+                    folder, {"format": _FORMAT, "hash": h, "inputs": inputs, "n_chunks": n_chunks}
+                )
+
+    if progress is None:
+        progress = sys.stderr.isatty() and len(mine) > 1
+    bar = _Progress(len(mine), bool(progress))
+    labels = np.full(spec.n, -128, np.int8)
+    computed, loaded, iters = [], [], 0
+    dtype = jnp.result_type(osc.D)
+    xs = float(osc.steady_state())
+    t_label = 0.0
+    for i in mine:
+        a, b = i * chunk_size, min((i + 1) * chunk_size, spec.n)
+        got = _load_chunk(folder, i, b - a) if folder is not None else None
+        if got is not None:
+            labels[a:b] = got
+            loaded.append(i)
+            bar.update()
+            continue
+        t0 = time.perf_counter()
+        s = spec.states(a, b)
+        pad = np.empty((csize, 2))
+        pad[:, 0], pad[:, 1] = xs, 0.0  # padding: the steady state, labelled at once
+        pad[: b - a] = s
+        xi = jnp.asarray(pad[:, 0], dtype)
+        v = jnp.asarray(pad[:, 1], dtype)
+        if sharding is not None:
+            xi = jax.device_put(xi, sharding)
+            v = jax.device_put(v, sharding)
+        lab, it = fn(osc, tb, xi, v)
+        lab = np.asarray(lab)[: b - a]
+        iters += int(np.max(np.asarray(it)))
+        labels[a:b] = lab
+        t_label += time.perf_counter() - t0
+        if folder is not None:
+            _atomic_save_npy(_chunk_path(folder, i), lab)
+            with open(os.path.join(folder, f"computed_p{pi}.log"), "a") as f:
+                f.write(f"{i}\n")
+        computed.append(i)
+        if on_chunk is not None:
+            on_chunk(i, lab)
+        bar.update()
+
+    if pc > 1:
+        from jax.experimental import multihost_utils
+
+        multihost_utils.sync_global_devices("jaxfric.basins.done")
+        if folder is not None:
+            for i in range(n_chunks):
+                if i % pc != pi:
+                    a, b = i * chunk_size, min((i + 1) * chunk_size, spec.n)
+                    got = _load_chunk(folder, i, b - a)
+                    if got is None:
+                        raise RuntimeError(f"chunk {i} missing in {folder!r} after all processes")
+                    labels[a:b] = got
+        else:
+            allg = np.asarray(multihost_utils.process_allgather(labels))
+            labels = allg.max(axis=0).astype(np.int8)
+    if np.any(labels == -128):  # pragma: no cover
+        raise RuntimeError("internal error: unlabelled states remain")
+
+    states = None
+    if spec.kind != "grid":
+        states = spec.states(0, spec.n)
+    info = {
+        "time_total": time.perf_counter() - t_start,
+        "time_attractors": t_att,
+        "time_labelling": t_label,
+        "chunks_computed": computed,
+        "chunks_loaded": loaded,
+        "n_chunks": n_chunks,
+        "chunk_size": chunk_size,
+        "devices": nd,
+        "process_count": pc,
+        "process_index": pi,
+        "lane_iterations": iters,
+        "dt": float(dt),
+        "t_max": float(t_max),
+        "hash": h,
+    }
+    return BasinMap(
+        labels=labels.reshape(spec.shape),
+        kind=spec.kind,
+        xg=spec.xg,
+        vg=spec.vg,
+        states=states,
+        coordinates=coordinates,
+        parameters=desc,
+        osc=osc,
+        attractors=attractors,
+        method=method,
+        info=info,
+    )
