@@ -333,24 +333,41 @@ def init_lanes(
 
 
 def _hermite_root(v0, v1, a0, a1, h, V0):
-    """First root theta in (0, 1] of the cubic Hermite interpolant of v(theta h) - V0."""
-    # v(th) = h00 v0 + h10 h a0 + h01 v1 + h11 h a1
-    d = v1 - v0
-    d = jnp.where(d == 0, 1.0, d)
-    th = jnp.clip((V0 - v0) / d, 0.0, 1.0)
+    """A root theta in (0, 1] of the cubic Hermite interpolant of v(theta h) - V0, given that
+    it changes sign over the step (or starts at 0 and ends on the other side)."""
     m0 = h * a0
     m1 = h * a1
-    for _ in range(4):
-        t2 = th * th
-        t3 = t2 * th
-        p = (2 * t3 - 3 * t2 + 1) * v0 + (t3 - 2 * t2 + th) * m0 + (-2 * t3 + 3 * t2) * v1
-        p = p + (t3 - t2) * m1 - V0
-        dp = (6 * t2 - 6 * th) * v0 + (3 * t2 - 4 * th + 1) * m0 + (-6 * t2 + 6 * th) * v1
-        dp = dp + (3 * t2 - 2 * th) * m1
-        dp_safe = jnp.where(dp == 0, 1.0, dp)
-        th = jnp.where(dp == 0, th, th - p / dp_safe)
-        th = jnp.clip(th, 0.0, 1.0)
-    return th
+    # p(th) = c0 + c1 th + c2 th^2 + c3 th^3
+    c0 = v0 - V0
+    c1 = m0
+    c2 = 3 * (v1 - v0) - 2 * m0 - m1
+    c3 = 2 * (v0 - v1) + m0 + m1
+    at_zero = c0 == 0
+    # if the step starts on w = 0, divide the root there out: q(th) = p(th) / th
+
+    def f(th):
+        q = c1 + th * (c2 + th * c3)
+        dq = c2 + 2 * th * c3
+        p = c0 + th * q
+        dp = q + th * dq
+        return jnp.where(at_zero, q, p), jnp.where(at_zero, dq, dp)
+
+    lo = jnp.zeros_like(v0)
+    hi = jnp.ones_like(v0)
+    f_lo, _ = f(lo)
+    f_hi, _ = f(hi)
+    den = f_lo - f_hi
+    th = jnp.where(den == 0, 0.5, f_lo / jnp.where(den == 0, 1.0, den))
+    th = jnp.clip(th, 0.0, 1.0)
+    for _ in range(5):
+        val, der = f(th)
+        same_as_lo = jnp.sign(val) == jnp.sign(f_lo)
+        lo = jnp.where(same_as_lo, th, lo)
+        hi = jnp.where(same_as_lo, hi, th)
+        step = th - val / jnp.where(der == 0, 1.0, der)
+        ok = (der != 0) & (step > lo) & (step < hi)
+        th = jnp.where(ok, step, 0.5 * (lo + hi))
+    return jnp.where(th > 0, th, 0.5)
 
 
 def _exact_step(osc, st: LaneState, t_target, dt, tab: ButcherTableau, max_iter: int):
@@ -392,7 +409,8 @@ def _exact_step(osc, st: LaneState, t_target, dt, tab: ButcherTableau, max_iter:
     a1_sg = sg(a1)
     a1_ok = a1_sg != 0
     a1_safe = jnp.where(a1_ok, a1_sg, 1.0)
-    converged = st.ev & ((jnp.abs(resid) <= tol) | (st.n_iter >= max_iter))
+    # (a lane starting on w = 0 must not accept the trivial root h = 0)
+    converged = st.ev & (h > 0) & ((jnp.abs(resid) <= tol) | (st.n_iter >= max_iter))
     refine = st.ev & ~converged
     # Newton on v(h) = V0 with dv/dh ~ a1, safeguarded by the bracket [lo, hi]
     lo = jnp.where(refine & (sg(g1) > 0), sg(h), st.lo)
