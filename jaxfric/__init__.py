@@ -58,6 +58,27 @@ from ._fit import (
     TrajectoryFit as TrajectoryFit,
     UncertainValue as UncertainValue,
 )
+from ._basins import (
+    Attractors as Attractors,
+    basin_grid as basin_grid,
+    basin_sweep as basin_sweep,
+    BasinMap as BasinMap,
+    basins as basins,
+    BasinSweep as BasinSweep,
+    DIVERGED as DIVERGED,
+    find_attractors as find_attractors,
+    label_name as label_name,
+    load_basins as load_basins,
+    LoadedBasinMap as LoadedBasinMap,
+    save_basins as save_basins,
+    SLIDING_CYCLE as SLIDING_CYCLE,
+    SlidingCycle as SlidingCycle,
+    STEADY_SLIDING as STEADY_SLIDING,
+    STICK_SLIP as STICK_SLIP,
+    StickSlipOrbit as StickSlipOrbit,
+    UniformSamples as UniformSamples,
+    UNRESOLVED as UNRESOLVED,
+)
 from ._friction import (
     AbstractFrictionLaw as AbstractFrictionLaw,
     all_law_types as all_law_types,
@@ -85,6 +106,22 @@ from ._integrate import (
     smooth_sign as smooth_sign,
     Solution as Solution,
     STICK as STICK,
+)
+from ._orbits import (
+    continue_cycles as continue_cycles,
+    CycleBranch as CycleBranch,
+    find_limit_cycles as find_limit_cycles,
+    limit_cycle as limit_cycle,
+    LimitCycle as LimitCycle,
+    numerical_bifurcation_diagram as numerical_bifurcation_diagram,
+    NumericalBifurcationDiagram as NumericalBifurcationDiagram,
+    ORBIT_RESULTS as ORBIT_RESULTS,
+    return_map as return_map,
+    ReturnMap as ReturnMap,
+    stick_slip_branch as stick_slip_branch,
+    stick_slip_cycle as stick_slip_cycle,
+    StickSlipBranch as StickSlipBranch,
+    StickSlipCycle as StickSlipCycle,
 )
 from ._oscillator import (
     BeltOscillator as BeltOscillator,

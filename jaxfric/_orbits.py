@@ -334,6 +334,7 @@ def _return_map_impl(osc, A, dt, max_steps, solver):
 
 
 def _default_dt(dt, solver):
+    _tableau(solver)  # validates the name
     if dt is not None:
         check_positive(dt, "dt")
         return float(dt)
@@ -1170,7 +1171,7 @@ def stick_slip_branch(
 
 
 # ----------------------------------------------------------------------------- diagram data
-class BifurcationDiagram(eqx.Module):
+class NumericalBifurcationDiagram(eqx.Module):
     r"""Data of a numerical bifurcation diagram in one parameter.
 
     **Fields:**
@@ -1179,8 +1180,8 @@ class BifurcationDiagram(eqx.Module):
     - `branches`: tuple of [`jaxfric.CycleBranch`][] (sliding cycles).
     - `stick_slip`: a [`jaxfric.StickSlipBranch`][] over `parameter_grid`.
     - `parameter_grid`: the grid of the stick-slip branch and the averaged prediction.
-    - `averaged_amplitude`: `(n, k)` averaged cycle amplitudes per grid value (NaN where
-      absent; `None` if `jaxfric.averaging` is not available); `averaged_stable` likewise.
+    - `averaged`: the first-order averaging prediction on `parameter_grid`, a
+      [`jaxfric.BifurcationDiagram`][] of `jaxfric.bifurcation_diagram` (`None` if unavailable).
     - `linear_border`: the parameter value where the extended damping $K_1$ vanishes in the
       range (NaN if none).
     - `V0`: the belt speed (the grazing level of the velocity amplitude), `(n,)`.
@@ -1190,8 +1191,7 @@ class BifurcationDiagram(eqx.Module):
     branches: tuple
     stick_slip: StickSlipBranch
     parameter_grid: Array
-    averaged_amplitude: Array | None
-    averaged_stable: Array | None
+    averaged: eqx.Module | None
     linear_border: Array
     V0: Array
 
@@ -1236,40 +1236,29 @@ class BifurcationDiagram(eqx.Module):
             "stick_time": lst(ss.stick_time),
             "slip_time": lst(ss.slip_time),
         }
-        if self.averaged_amplitude is not None:
+        if self.averaged is not None:
+            av = self.averaged
             out["averaged"] = {
-                "parameter": lst(self.parameter_grid),
-                "amplitude": [lst(r) for r in np.asarray(self.averaged_amplitude)],
-                "stable": [[bool(s) for s in r] for r in np.asarray(self.averaged_stable, bool)],
+                "parameter": lst(av.values),
+                "amplitude": [lst(r) for r in np.asarray(av.amplitudes)],
+                "stable": [[bool(s) for s in r] for r in np.asarray(av.stable, bool)],
+                "valid": [[bool(s) for s in r] for r in np.asarray(av.valid, bool)],
             }
         return out
 
 
 def _averaged(osc, name, grid):
     try:
-        from ._averaging import averaging
-    except ImportError:
-        return None, None
-    amps, stab = [], []
-    for p in np.asarray(grid):
-        try:
-            av = averaging(_osc_at(osc, name, float(p)))
-            cyc = [c for c in av.cycles if float(c.amplitude) > 0]
-            amps.append([float(c.amplitude) for c in cyc])
-            stab.append([bool(c.stable) for c in cyc])
-        except Exception:  # noqa: BLE001 - an overlay must not break the diagram
-            amps.append([])
-            stab.append([])
-    k = max([len(a) for a in amps] + [1])
-    A = np.full((len(amps), k), np.nan)
-    S = np.zeros((len(amps), k), bool)
-    for i, (a, s) in enumerate(zip(amps, stab)):
-        A[i, : len(a)] = a
-        S[i, : len(s)] = s
-    return jnp.asarray(A), jnp.asarray(S)
+        from ._averaging import bifurcation_diagram as averaged_diagram
+    except ImportError:  # the averaging module is optional here
+        return None
+    try:
+        return averaged_diagram(osc, name, jnp.asarray(grid))
+    except ValueError:
+        return None
 
 
-def bifurcation_diagram(
+def numerical_bifurcation_diagram(
     osc: BeltOscillator,
     name: str,
     parameter_range: tuple[float, float],
@@ -1282,7 +1271,7 @@ def bifurcation_diagram(
     ds: float = 0.02,
     max_points: int = 200,
     stick_slip_max_time: float = 400.0,
-) -> BifurcationDiagram:
+) -> NumericalBifurcationDiagram:
     r"""Numerical bifurcation diagram of the sliding cycles and the stick-slip cycle over
     parameter `name` in `parameter_range`.
 
@@ -1301,7 +1290,7 @@ def bifurcation_diagram(
     - `n_starts`: parameter values at which cycles are searched.
     - `dt`, `solver`, `ds`, `max_points`: numerical options; `stick_slip_max_time`: horizon.
 
-    **Returns:** a [`jaxfric.BifurcationDiagram`][].
+    **Returns:** a [`jaxfric.NumericalBifurcationDiagram`][].
     """
     lo, hi = (float(parameter_range[0]), float(parameter_range[1]))
     if not hi > lo:
@@ -1348,7 +1337,7 @@ def bifurcation_diagram(
     ssb = stick_slip_branch(
         osc, name, jnp.asarray(grid), dt=dt_, solver=solver, max_time=stick_slip_max_time
     )
-    av_A, av_S = _averaged(osc, name, grid)
+    averaged = _averaged(osc, name, grid)
     K1 = np.array(
         [float(_osc_at(osc, name, float(p)).linear_stability().extended_damping) for p in grid]
     )
@@ -1358,13 +1347,12 @@ def bifurcation_diagram(
             border = grid[i] - K1[i] * (grid[i + 1] - grid[i]) / (K1[i + 1] - K1[i])
             break
     V0 = np.array([float(np.asarray(_osc_at(osc, name, float(p)).V0)) for p in grid])
-    return BifurcationDiagram(
+    return NumericalBifurcationDiagram(
         parameter_name=name,
         branches=tuple(branches),
         stick_slip=ssb,
         parameter_grid=jnp.asarray(grid),
-        averaged_amplitude=av_A,
-        averaged_stable=av_S,
+        averaged=averaged,
         linear_border=jnp.asarray(border),
         V0=jnp.asarray(V0),
     )
