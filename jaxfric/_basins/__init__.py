@@ -21,9 +21,15 @@ from ._codes import (
     STICK_SLIP as STICK_SLIP,
     UNRESOLVED as UNRESOLVED,
 )
+from ._io import (
+    load_basins as load_basins,
+    LoadedBasinMap as LoadedBasinMap,
+    save_basins as save_basins,
+)
 from ._runner import (
     basin_grid as basin_grid,
     BasinMap as BasinMap,
     basins as basins,
     UniformSamples as UniformSamples,
 )
+from ._sweep import basin_sweep as basin_sweep, BasinSweep as BasinSweep

@@ -80,7 +80,7 @@ def return_map_numeric(osc, amplitudes, *, dt=0.05, t_cap=200.0):
     return np.asarray(A1)[:n], np.asarray(T)[:n], np.asarray(st)[:n]
 
 
-_PAD = 64
+_PAD = 256
 
 
 # ----------------------------------------------------------------------------- results
@@ -438,10 +438,12 @@ def _label_exit(osc, tb, xi, v, method):
     return np.asarray(_label_exit_jit(osc, tb, xi, v, method))[0]
 
 
+_TRACE_STEPS = 6000
+
+
 def _cycle_trace(osc, dt, xs, c):
     dt = min(dt, 0.01)
-    n = int(np.ceil(40.0 / dt))
-    t, xi, v, sec, stuck, _ = _trace(osc, [xs + c, 0.0], 1.0, dt, n)
+    t, xi, v, sec, stuck, _ = _trace(osc, [xs + c, 0.0], 1.0, dt, _TRACE_STEPS)
     if not sec.any():
         return np.stack([xi, v], -1), np.nan, float(np.max(np.abs(v)))
     j = int(np.argmax(sec))
@@ -450,8 +452,8 @@ def _cycle_trace(osc, dt, xs, c):
 
 
 def _stick_slip_trace(osc, dt, x_exit, V0, exists, fate):
-    n = int(np.ceil(60.0 / dt))
-    t, xi, v, sec, stuck, sxi = _trace(osc, [x_exit, V0], 1.0, dt, n)
+    dt = min(dt, 0.01)
+    t, xi, v, sec, stuck, sxi = _trace(osc, [x_exit, V0], 1.0, dt, _TRACE_STEPS)
     A_e = float(xi[np.argmax(sec)] - float(osc.steady_state())) if sec.any() else np.nan
     if not (exists and stuck.any()):
         orbit = np.stack([xi, v], -1)
