@@ -107,22 +107,6 @@ from ._integrate import (
     Solution as Solution,
     STICK as STICK,
 )
-from ._orbits import (
-    continue_cycles as continue_cycles,
-    CycleBranch as CycleBranch,
-    find_limit_cycles as find_limit_cycles,
-    limit_cycle as limit_cycle,
-    LimitCycle as LimitCycle,
-    numerical_bifurcation_diagram as numerical_bifurcation_diagram,
-    NumericalBifurcationDiagram as NumericalBifurcationDiagram,
-    ORBIT_RESULTS as ORBIT_RESULTS,
-    return_map as return_map,
-    ReturnMap as ReturnMap,
-    stick_slip_branch as stick_slip_branch,
-    stick_slip_cycle as stick_slip_cycle,
-    StickSlipBranch as StickSlipBranch,
-    StickSlipCycle as StickSlipCycle,
-)
 from ._oscillator import (
     BeltOscillator as BeltOscillator,
     LinearStability as LinearStability,
