@@ -184,24 +184,19 @@ def run(args) -> int:
     xg = jnp.linspace(xs - 1.3 * V0, xs + 1.3 * V0, n)
     vg = jnp.linspace(-1.3 * V0, 1.05 * V0, n)
     bm = jf.basins(osc, (xg, vg))
-    fr = (
-        {
-            jf.basin_label_name(int(k)) if hasattr(jf, "basin_label_name") else str(int(k)): float(
-                v
-            )
-            for k, v in bm.fraction_dict().items()
-        }
-        if hasattr(bm, "fraction_dict")
-        else None
-    )
-    summary["basins"] = {"grid": [n, n], "fractions": fr}
+    fr = {jf.label_name(k): v for k, v in bm.fractions.items()}
+    summary["basins"] = {
+        "grid": [n, n],
+        "fractions": fr,
+        "min_disturbance": float(bm.min_disturbance),
+    }
     fig = jp.basin_map(bm)
     path = jp.save_figure(fig, os.path.join(out, "basin_map.png"))
     summary["figures"]["basin_map"] = path
 
     # bifurcation diagram in D (numerical branches + averaged prediction)
     lo, hi = (0.0368, 0.05) if quick else (0.0366, 0.06)
-    bd = jf.bifurcation_diagram(osc, "D", (lo, hi), n=9 if quick else 31)
+    bd = jf.numerical_bifurcation_diagram(osc, "D", (lo, hi), n=9 if quick else 31)
     fig = jp.bifurcation_diagram(bd)
     path = jp.save_figure(fig, os.path.join(out, "bifurcation_D.png"))
     summary["figures"]["bifurcation"] = path
