@@ -341,6 +341,11 @@ def _default_dt(dt, solver):
     return {"dopri8": 0.05, "dopri5": 0.01, "tsit5": 0.01}[solver]
 
 
+def _traced(osc, dt, max_steps):
+    """dt and max_steps as arrays: jitted functions are not recompiled when they change."""
+    return jnp.asarray(dt, _dtype(osc)), jnp.asarray(max_steps, jnp.int32)
+
+
 def _max_steps(max_time, dt):
     check_positive(max_time, "max_time")
     return int(math.ceil(float(max_time) / dt))
@@ -392,7 +397,7 @@ def return_map(
     _tableau(solver)
     ms = _max_steps(max_time, dt)
     (image, period, vmax, vmin, touched, result), der = _return_map_jit(
-        osc, A, dt, ms, solver, derivative
+        osc, A, *_traced(osc, dt, ms), solver, derivative
     )
     return ReturnMap(
         amplitude=jnp.broadcast_to(A, image.shape),
@@ -475,25 +480,33 @@ def _newton_cycles(osc, A0, dt, max_steps, solver, rtol, atol, max_newton):
     return sol.value, sol.result == optx.RESULTS.successful
 
 
-def _illinois(osc, lo, hi, flo, fhi, dt, ms, solver, n_iter):
-    """Vectorised Illinois (modified regula falsi) steps on brackets [lo, hi] (numpy)."""
-    side = np.zeros_like(lo)
-    for _ in range(n_iter):
-        m = (lo * fhi - hi * flo) / (fhi - flo)
-        m = np.where(np.isfinite(m), m, 0.5 * (lo + hi))
-        rm = return_map(osc, jnp.asarray(m), dt=dt, max_time=ms * dt, solver=solver)
-        fm = np.asarray(rm.image) - m
-        fm = np.where(np.isfinite(fm), fm, 0.0)
-        left = np.sign(fm) == np.sign(flo)
-        # replace the endpoint with the same sign; halve the other's value if repeated
-        lo, flo, hi, fhi = (
-            np.where(left, m, lo),
-            np.where(left, fm, np.where(side == -1, flo * 0.5, flo)),
-            np.where(left, hi, m),
-            np.where(left, np.where(side == 1, fhi * 0.5, fhi), fm),
+def _bracketed_newton(osc, a, b, fa, dt, max_time, solver, rtol, atol, max_iter=40):
+    """Vectorised safeguarded Newton on $P(A) - A$ inside brackets `[a, b]` (numpy arrays):
+    a Newton step leaving the bracket is replaced by bisection, and the bracket shrinks with the
+    sign of the residual. Uses only the derivative return map (one compiled function)."""
+    x = 0.5 * (a + b)
+    sa = np.sign(fa)
+    for _ in range(max_iter):
+        rm = return_map(
+            osc, jnp.asarray(x), dt=dt, max_time=max_time, solver=solver, derivative=True
         )
-        side = np.where(left, 1, -1)
-    return lo, hi, flo, fhi
+        F = np.asarray(rm.image) - x
+        dF = np.asarray(rm.derivative) - 1.0
+        F = np.where(np.isfinite(F), F, np.nan)
+        left = np.sign(F) == sa
+        a = np.where(left, x, a)
+        b = np.where(left, b, x)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xn = x - F / dF
+        inside = np.isfinite(xn) & (xn > np.minimum(a, b)) & (xn < np.maximum(a, b))
+        xn = np.where(inside, xn, 0.5 * (a + b))
+        xn = np.where(F == 0, x, xn)
+        step = np.abs(xn - x)
+        x = xn
+        if np.all(step <= rtol * np.abs(x) + atol):
+            break
+    rm = return_map(osc, jnp.asarray(x), dt=dt, max_time=max_time, solver=solver, derivative=True)
+    return _cycle_from_map(osc, rm)
 
 
 def limit_cycle(
@@ -520,7 +533,7 @@ def limit_cycle(
     A0 = jnp.atleast_1d(jnp.asarray(amplitude, _dtype(osc)))
     dt = _default_dt(dt, solver)
     ms = _max_steps(max_time, dt)
-    A, ok = _newton_cycles(osc, A0.ravel(), dt, ms, solver, rtol, atol, max_newton)
+    A, ok = _newton_cycles(osc, A0.ravel(), *_traced(osc, dt, ms), solver, rtol, atol, max_newton)
     A = jnp.where(A > 0, A, A0.ravel())
     rm = return_map(osc, A, dt=dt, max_time=max_time, solver=solver, derivative=True)
     cyc = _cycle_from_map(osc, rm)
@@ -551,9 +564,9 @@ def find_limit_cycles(
     r"""All sliding limit cycles with section amplitude in a range.
 
     Evaluates $F(A) = P(A) - A$ on a vectorised grid of `n` amplitudes in `amplitudes = (lo,
-    hi)`, brackets its sign changes (between grid points where the map is defined), narrows
-    each bracket by a few vectorised Illinois steps and polishes by Newton
-    ([`jaxfric.limit_cycle`][]).
+    hi)`, brackets its sign changes (between grid points where the map is defined), and solves
+    all brackets at once by a safeguarded Newton iteration (Newton steps with the autodiff
+    derivative $P'(A) - 1$, bisection when a step leaves its bracket), to `rtol`/`atol`.
 
     **Arguments:**
 
@@ -584,7 +597,14 @@ def find_limit_cycles(
         raise ValueError(f"n must be >= 2, got {n}")
     dt = _default_dt(dt, solver)
     grid = np.linspace(float(lo), float(hi), int(n))
-    rm = return_map(osc, jnp.asarray(grid, _dtype(osc)), dt=dt, max_time=max_time, solver=solver)
+    rm = return_map(
+        osc,
+        jnp.asarray(grid, _dtype(osc)),
+        dt=dt,
+        max_time=max_time,
+        solver=solver,
+        derivative=True,
+    )
     F = np.asarray(rm.image) - grid
     okg = np.asarray(rm.result) == ORBIT_RESULTS.success
     idx = [
@@ -599,11 +619,8 @@ def find_limit_cycles(
     k = len(idx)
     idx_p = np.array(idx + [idx[0]] * (len(grid) - k))
     a, b = grid[idx_p], grid[idx_p + 1]
-    fa, fb = F[idx_p], F[idx_p + 1]
-    exact = fa == 0
-    a2, b2, fa2, fb2 = _illinois(osc, a, b, fa, fb, dt, _max_steps(max_time, dt), solver, 6)
-    guess = np.where(exact, a, np.where(np.abs(fa2) < np.abs(fb2), a2, b2))
-    cyc = limit_cycle(osc, guess, dt=dt, max_time=max_time, solver=solver, rtol=rtol, atol=atol)
+    fa = F[idx_p]
+    cyc = _bracketed_newton(osc, a, b, fa, dt, max_time, solver, rtol, atol)
     out = []
     for i in range(k):
         c = jax.tree.map(lambda x: x[i], cyc)
@@ -843,7 +860,7 @@ def stick_slip_cycle(
     dt = _default_dt(dt, solver)
     ms = _max_steps(max_time, dt)
     _tableau(solver)
-    r = _stick_slip_jit(osc, dt, ms, solver)
+    r = _stick_slip_jit(osc, *_traced(osc, dt, ms), solver)
     amp = jnp.maximum(jnp.abs(r["velocity_max"]), jnp.abs(r["velocity_min"]))
     return StickSlipCycle(amplitude=amp, position_amplitude=0.5 * (r["xi_max"] - r["xi_min"]), **r)
 
@@ -853,7 +870,7 @@ def _osc_at(osc, name, p):
     return osc.replace(**{name: p})
 
 
-@functools.partial(jax.jit, static_argnames=("name", "dt", "max_steps", "solver"))
+@functools.partial(jax.jit, static_argnames=("name", "solver"))
 def _G_and_jac(osc, name, p, A, dt, max_steps, solver):
     r"""$G(p, A) = (P(A; p) - A) / A$, its gradient $(G_p, G_A)$, and the cycle data."""
 
@@ -987,7 +1004,7 @@ def continue_cycles(
     scale = abs(p0) if p0 != 0 else 1.0
     if amplitude is None:
         cycles = find_limit_cycles(
-            osc, (0.005, float(osc.V0)), n=48, dt=dt, max_time=max_time, solver=solver
+            osc, (0.005, float(osc.V0)), dt=dt, max_time=max_time, solver=solver
         )
         if not cycles:
             raise ValueError(
@@ -996,10 +1013,17 @@ def continue_cycles(
             )
         amplitude = float(cycles[0].section_amplitude)
     dtype = _dtype(osc)
+    dt_a, ms_a = _traced(osc, dt, ms)
 
     def evaluate(x):
         val, jac, mult, aux = _G_and_jac(
-            osc, name, jnp.asarray(x[0] * scale, dtype), jnp.asarray(x[1], dtype), dt, ms, solver
+            osc,
+            name,
+            jnp.asarray(x[0] * scale, dtype),
+            jnp.asarray(x[1], dtype),
+            dt_a,
+            ms_a,
+            solver,
         )
         val, jac = np.asarray(val), np.asarray(jac) * np.array([[scale, 1.0], [scale, 1.0]])
         return val, jac, float(mult), [np.asarray(a) for a in aux]
@@ -1303,7 +1327,7 @@ def numerical_bifurcation_diagram(
     starts = np.linspace(lo, hi, int(n_starts) + 2)[1:-1] if n_starts > 0 else []
     for p in starts:
         o = _osc_at(osc, name, float(p))
-        for cyc in find_limit_cycles(o, amplitudes, n=48, dt=dt_, solver=solver):
+        for cyc in find_limit_cycles(o, amplitudes, dt=dt_, solver=solver):
             A = float(cyc.section_amplitude)
             known = False
             for b in branches:

@@ -72,20 +72,23 @@ def _exp_averaged_amplitude(osc):
 
 
 # ----------------------------------------------------------------------------- return map
-@pytest.mark.parametrize("A", [0.05, 0.2, 0.4])
-def test_return_map_vs_scipy(A):
+AS = [0.05, 0.2, 0.4]  # one shape (3,) for most calls: the compiled map is reused
+
+
+def test_return_map_vs_scipy():
     osc = _paper(0.04)
-    rm = jf.return_map(osc, jnp.asarray([A]))
-    P_ref, T_ref = _scipy_return(osc, A)
-    assert int(rm.result[0]) == 0
-    assert abs(float(rm.image[0]) - P_ref) < 1e-10
-    assert abs(float(rm.period[0]) - T_ref) < 1e-9
+    rm = jf.return_map(osc, jnp.asarray(AS))
+    for i, A in enumerate(AS):
+        P_ref, T_ref = _scipy_return(osc, A)
+        assert int(rm.result[i]) == 0
+        assert abs(float(rm.image[i]) - P_ref) < 1e-10
+        assert abs(float(rm.period[i]) - T_ref) < 1e-9
 
 
 def test_return_map_cubic_vs_scipy():
     osc = _cubic(0.05)
-    rm = jf.return_map(osc, jnp.asarray([0.15, 0.3]))
-    for i, A in enumerate([0.15, 0.3]):
+    rm = jf.return_map(osc, jnp.asarray(AS))
+    for i, A in enumerate(AS):
         P_ref, T_ref = _scipy_return(osc, A)
         assert abs(float(rm.image[i]) - P_ref) < 1e-10
         assert abs(float(rm.period[i]) - T_ref) < 1e-9
@@ -94,9 +97,10 @@ def test_return_map_cubic_vs_scipy():
 def test_return_map_converges_with_step():
     """Order-8 method: halving dt shrinks the error by ~2^8 (until round-off)."""
     osc = _paper(0.04)
-    A = jnp.asarray([0.3])
-    ref, _ = _scipy_return(osc, 0.3)
-    errs = [abs(float(jf.return_map(osc, A, dt=dt).image[0]) - ref) for dt in (0.4, 0.2)]
+    ref, _ = _scipy_return(osc, AS[2])
+    errs = [
+        abs(float(jf.return_map(osc, jnp.asarray(AS), dt=dt).image[2]) - ref) for dt in (0.4, 0.2)
+    ]
     assert errs[1] < errs[0] / 50
 
 
@@ -122,7 +126,7 @@ def test_return_map_parameter_lanes():
 
 def test_multiplier_autodiff_vs_finite_difference():
     osc = _paper(0.04)
-    As = jnp.asarray([0.1, 0.25, 0.4])
+    As = jnp.asarray(AS)
     rm = jf.return_map(osc, As, derivative=True)
     h = 1e-5
     fd = (
@@ -147,11 +151,11 @@ def test_parameter_gradient_vs_finite_difference():
 def test_return_map_flags_stick():
     osc = _paper(0.04)
     V0 = float(osc.V0)
-    rm = jf.return_map(osc, jnp.asarray([0.2, 0.7]))
-    assert not bool(rm.touches_stick[0])
-    assert bool(rm.touches_stick[1])  # amplitude beyond V0 reaches w = 0
-    assert float(rm.velocity_max[1]) >= V0
-    assert not bool(rm.valid[1])
+    rm = jf.return_map(osc, jnp.asarray([0.2, 0.4, 0.7]))
+    assert not bool(np.any(rm.touches_stick[:2]))
+    assert bool(rm.touches_stick[2])  # amplitude beyond V0 reaches w = 0
+    assert float(rm.velocity_max[2]) >= V0
+    assert not bool(rm.valid[2])
 
 
 def test_return_map_bad_input():
@@ -181,10 +185,8 @@ def test_paper_example_unstable_cycle():
     # the multiplier agrees with a central difference of the return map at the cycle
     A = float(c.section_amplitude)
     h = 1e-5
-    fd = (
-        float(jf.return_map(osc, jnp.asarray(A + h)).image)
-        - float(jf.return_map(osc, jnp.asarray(A - h)).image)
-    ) / (2 * h)
+    img = np.asarray(jf.return_map(osc, jnp.asarray([A - h, A, A + h])).image)
+    fd = (img[2] - img[0]) / (2 * h)
     assert float(c.multiplier) == pytest.approx(fd, rel=1e-7)
     # velocity amplitude: compare the located extremes with a dense scipy solution
     xs = float(osc.steady_state())
@@ -205,7 +207,7 @@ def test_paper_example_unstable_cycle():
 
 def test_no_cycle_below_hopf_border_exponential():
     """D = 0.03 < border: steady state unstable; averaging predicts no sliding cycle."""
-    assert jf.find_limit_cycles(_paper(0.03), amplitudes=(0.01, 0.5), n=32) == ()
+    assert jf.find_limit_cycles(_paper(0.03), amplitudes=(0.01, 0.5)) == ()
 
 
 def test_supercritical_cubic_stable_cycle():
@@ -234,6 +236,7 @@ def test_supercritical_cubic_continuation_and_hopf():
     assert bool(np.all(np.asarray(br.stable)[:-1]))
 
 
+@pytest.mark.slow
 def test_exponential_continuation_hopf_and_grazing():
     osc = _paper(0.04)
     down = jf.continue_cycles(osc, "D", direction=-1)
@@ -352,6 +355,7 @@ def test_stick_slip_decays_for_supercritical_cubic():
     assert np.isnan(float(ss.period))
 
 
+@pytest.mark.slow
 def test_stick_slip_branch_lanes_equal_single():
     Ds = [0.03, 0.04]
     br = jf.stick_slip_branch(_paper(0.04), "D", jnp.asarray(Ds))
