@@ -956,9 +956,9 @@ def continue_cycles(
     amplitude: float | None = None,
     parameter_range: tuple[float, float] | None = None,
     direction: int = 1,
-    ds: float = 0.02,
+    ds: float = 0.01,
     ds_min: float = 1e-5,
-    ds_max: float = 0.1,
+    ds_max: float = 0.03,
     max_points: int = 200,
     amplitude_min: float = 2e-3,
     stop_at_grazing: bool = True,
@@ -1087,6 +1087,18 @@ def continue_cycles(
                 reason = "failed"
                 break
             continue
+        out_of_range = not (lo <= y[0] * scale <= hi)
+        if out_of_range:
+            # end exactly on the range boundary: solve for A at the boundary value
+            pb = (lo if y[0] * scale < lo else hi) / scale
+
+            def fix_b(z, pb=pb):
+                val, jac, _, _ = evaluate(z)
+                return np.array([val[0], z[0] - pb]), np.array([jac[0], [1.0, 0.0]])
+
+            yb, okb, _ = _newton2(fix_b, [pb, y[1]], tol, 20)
+            if okb and yb[1] > 0:
+                y = yb
         val, jac, mult, aux = evaluate(y)
         tn = np.array([jac[0, 1], -jac[0, 0]])
         tn = tn / np.linalg.norm(tn)
@@ -1120,7 +1132,7 @@ def continue_cycles(
                 break
         x, t = y, tn
         tangents.append(t)
-        if not (lo <= x[0] * scale <= hi):
+        if out_of_range:
             reason = "range"
             break
         if x[1] < amplitude_min and t[1] < 0:
@@ -1208,6 +1220,8 @@ class NumericalBifurcationDiagram(eqx.Module):
       [`jaxfric.BifurcationDiagram`][] of `jaxfric.bifurcation_diagram` (`None` if unavailable).
     - `linear_border`: the parameter value where the extended damping $K_1$ vanishes in the
       range (NaN if none).
+    - `extended_damping`: $K_1 = 2D + \mu'(V_0)$ on `parameter_grid` (steady state stable where
+      positive).
     - `V0`: the belt speed (the grazing level of the velocity amplitude), `(n,)`.
     """
 
@@ -1217,6 +1231,7 @@ class NumericalBifurcationDiagram(eqx.Module):
     parameter_grid: Array
     averaged: eqx.Module | None
     linear_border: Array
+    extended_damping: Array
     V0: Array
 
     def to_dict(self) -> dict:
@@ -1230,6 +1245,9 @@ class NumericalBifurcationDiagram(eqx.Module):
             "linear_border": None
             if not np.isfinite(float(self.linear_border))
             else float(self.linear_border),
+            "parameter_grid": lst(self.parameter_grid),
+            "extended_damping": lst(self.extended_damping),
+            "V0": lst(self.V0),
             "branches": [],
             "stick_slip": {},
             "averaged": None,
@@ -1292,7 +1310,7 @@ def numerical_bifurcation_diagram(
     n_starts: int = 3,
     dt: float | None = None,
     solver: str = "dopri8",
-    ds: float = 0.02,
+    ds: float = 0.01,
     max_points: int = 200,
     stick_slip_max_time: float = 400.0,
 ) -> NumericalBifurcationDiagram:
@@ -1378,6 +1396,7 @@ def numerical_bifurcation_diagram(
         parameter_grid=jnp.asarray(grid),
         averaged=averaged,
         linear_border=jnp.asarray(border),
+        extended_damping=jnp.asarray(K1),
         V0=jnp.asarray(V0),
     )
 

@@ -4,6 +4,7 @@ Each figure function takes data objects returned by the library (or a few arrays
 given `ax` (or a new figure), and returns the matplotlib `Figure`.
 """
 
+from ._bifurcation import bifurcation_diagram as bifurcation_diagram
 from ._common import save_figure as save_figure
 from ._fit import fit_figure as fit_figure
 from ._phase import phase_portrait as phase_portrait, time_series as time_series
