@@ -43,21 +43,6 @@ from ._averaging import (
     UNSTABLE_NODE as UNSTABLE_NODE,
     VALID as VALID,
 )
-from ._fit import (
-    compare_laws as compare_laws,
-    fit_friction as fit_friction,
-    fit_trajectory as fit_trajectory,
-    FitResult as FitResult,
-    IdentifiabilityWarning as IdentifiabilityWarning,
-    initial_guess as initial_guess,
-    LawComparison as LawComparison,
-    load_friction_csv as load_friction_csv,
-    stability_consequences as stability_consequences,
-    StabilityConsequences as StabilityConsequences,
-    student_t_quantile as student_t_quantile,
-    TrajectoryFit as TrajectoryFit,
-    UncertainValue as UncertainValue,
-)
 from ._basins import (
     Attractors as Attractors,
     basin_grid as basin_grid,
@@ -78,6 +63,21 @@ from ._basins import (
     StickSlipOrbit as StickSlipOrbit,
     UniformSamples as UniformSamples,
     UNRESOLVED as UNRESOLVED,
+)
+from ._fit import (
+    compare_laws as compare_laws,
+    fit_friction as fit_friction,
+    fit_trajectory as fit_trajectory,
+    FitResult as FitResult,
+    IdentifiabilityWarning as IdentifiabilityWarning,
+    initial_guess as initial_guess,
+    LawComparison as LawComparison,
+    load_friction_csv as load_friction_csv,
+    stability_consequences as stability_consequences,
+    StabilityConsequences as StabilityConsequences,
+    student_t_quantile as student_t_quantile,
+    TrajectoryFit as TrajectoryFit,
+    UncertainValue as UncertainValue,
 )
 from ._friction import (
     AbstractFrictionLaw as AbstractFrictionLaw,
@@ -106,6 +106,22 @@ from ._integrate import (
     smooth_sign as smooth_sign,
     Solution as Solution,
     STICK as STICK,
+)
+from ._orbits import (
+    continue_cycles as continue_cycles,
+    CycleBranch as CycleBranch,
+    find_limit_cycles as find_limit_cycles,
+    limit_cycle as limit_cycle,
+    LimitCycle as LimitCycle,
+    numerical_bifurcation_diagram as numerical_bifurcation_diagram,
+    NumericalBifurcationDiagram as NumericalBifurcationDiagram,
+    ORBIT_RESULTS as ORBIT_RESULTS,
+    return_map as return_map,
+    ReturnMap as ReturnMap,
+    stick_slip_branch as stick_slip_branch,
+    stick_slip_cycle as stick_slip_cycle,
+    StickSlipBranch as StickSlipBranch,
+    StickSlipCycle as StickSlipCycle,
 )
 from ._oscillator import (
     BeltOscillator as BeltOscillator,
