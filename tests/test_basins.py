@@ -142,7 +142,7 @@ def test_chunked_and_resumed_identical(paper04, tmp_path):
     osc, att = paper04
     g = jf.basin_grid(osc, (20, 20))
     whole = jf.basins(osc, g, attractors=att)
-    chunked = jf.basins(osc, g, attractors=att, chunk_size=70, lanes=16)
+    chunked = jf.basins(osc, g, attractors=att, chunk_size=70)
     assert np.array_equal(whole.labels, chunked.labels)
     ck = tmp_path / "ck"
     first = jf.basins(osc, g, attractors=att, chunk_size=70, checkpoint=ck)

@@ -546,7 +546,10 @@ def basins(
     devices = list(jax.local_devices() if devices is None else devices)
     nd = len(devices)
     chunk_size = int(min(int(chunk_size), spec.n))
-    csize = nd * -(-chunk_size // nd)  # padded chunk length, multiple of the device count
+    # padded chunk length: a power of two (>= 512) times the device count, so that calls with
+    # different numbers of states share one compiled labeller
+    per_dev = -(-chunk_size // nd)
+    csize = nd * max(512, 1 << (per_dev - 1).bit_length())
     n_chunks = -(-spec.n // chunk_size)
     lanes_dev = int(min(int(lanes), csize // nd))
     fn, sharding = _labeller(method, lanes_dev, devices)
