@@ -53,6 +53,7 @@ def register(subparsers) -> None:
         help="bounds of a parameter, either side may be empty (repeatable)",
     )
     p.add_argument("--starts", type=int, default=8, help="number of starts (default 8)")
+    p.add_argument("--max-steps", type=int, default=256, help="Levenberg-Marquardt steps per start")
     p.add_argument(
         "--figure",
         default=None,
@@ -120,7 +121,12 @@ def run(args) -> int:
             )
         law = guess.replace(**start)
     fixed = tuple(s.strip() for s in args.fix.split(",") if s.strip()) if args.fix else ()
-    kw = dict(fixed=fixed, bounds=_parse_bounds(args.bound) or None, starts=args.starts)
+    kw = dict(
+        fixed=fixed,
+        bounds=_parse_bounds(args.bound) or None,
+        starts=args.starts,
+        max_steps=args.max_steps,
+    )
     osc_flags = [args.m, args.c, args.d, args.N, args.v0]
     if any(x is not None for x in osc_flags) and not all(x is not None for x in osc_flags):
         raise ValueError("the oscillator needs all of --m --c --d --N --v0 (SI units)")
@@ -132,7 +138,7 @@ def run(args) -> int:
         if args.compare:
             names = [args.law] + [s.strip() for s in args.compare.split(",") if s.strip()]
             laws = [law] + names[1:]
-            comparison = jf.compare_laws(laws, w, mu, starts=args.starts)
+            comparison = jf.compare_laws(laws, w, mu, starts=args.starts, max_steps=args.max_steps)
     values_ok = np.all(np.isfinite(np.asarray(fit.values)))
     if not bool(fit.success) or not values_ok:
         print(

@@ -144,18 +144,20 @@ def _softplus_inv(y):
 
 
 def _to_natural(u, kinds, lo, hi, scale, ref):
-    """Map the unconstrained vector `u` to natural parameter values (one entry per kind)."""
-    out = []
-    for i, kind in enumerate(kinds):
-        if kind == "free":
-            out.append(ref[i] + scale[i] * u[i])
-        elif kind == "lower":
-            out.append(lo[i] + scale[i] * _softplus(u[i]))
-        elif kind == "upper":
-            out.append(hi[i] - scale[i] * _softplus(u[i]))
-        else:
-            out.append(lo[i] + (hi[i] - lo[i]) * jax.nn.sigmoid(u[i]))
-    return jnp.stack(out) if out else jnp.zeros((0,), dtype=u.dtype)
+    """Map the unconstrained vector `u` to natural parameter values.
+
+    `kinds` may be a tuple of names (static) or an integer array of codes (0 free, 1 lower,
+    2 upper, 3 interval; traced, so that one compiled fit serves every choice of bounds).
+    All branches are evaluated with finite `lo`/`hi` (0 where absent), so gradients stay finite.
+    """
+    if isinstance(kinds, tuple):
+        kinds = jnp.asarray([_KINDS.index(k) for k in kinds], dtype=jnp.int32)
+    sp = scale * _softplus(u)
+    return jnp.select(
+        [kinds == 0, kinds == 1, kinds == 2],
+        [ref + scale * u, lo + sp, hi - sp],
+        lo + (hi - lo) * jax.nn.sigmoid(u),
+    )
 
 
 def _to_unconstrained(x, kinds, lo, hi, scale, ref):
@@ -440,9 +442,9 @@ class _Spec(eqx.Module):
 
     names: tuple[str, ...] = eqx.field(static=True)
     fixed: tuple[str, ...] = eqx.field(static=True)
-    kinds: tuple[str, ...] = eqx.field(static=True)
+    kinds: Array
     max_steps: int = eqx.field(static=True)
-    absolute_weights: bool = eqx.field(static=True)
+    absolute_weights: Array
     lo: Array
     hi: Array
     scale: Array
@@ -471,7 +473,15 @@ def _fit_one(spec: _Spec, law0, w, mu, sw, u_starts):
     solver = optx.LevenbergMarquardt(rtol=spec.rtol, atol=spec.atol)
 
     def solve(u0):
-        sol = optx.least_squares(resid_u, solver, u0, None, throw=False, max_steps=spec.max_steps)
+        sol = optx.least_squares(
+            resid_u,
+            solver,
+            u0,
+            None,
+            throw=False,
+            max_steps=spec.max_steps,
+            options={"jac": "fwd"},
+        )
         r = resid_u(sol.value, None)
         loss = jnp.sum(r**2)
         loss = jnp.where(jnp.isfinite(loss), loss, jnp.inf)
@@ -498,8 +508,11 @@ def _fit_one(spec: _Spec, law0, w, mu, sw, u_starts):
     Jc = J / safe_norm
     if p > 0:
         _, sv, vt = jnp.linalg.svd(Jc, full_matrices=False)
+        # numerical rank as in numpy.linalg.matrix_rank: singular values below
+        # max(n, p) * eps * s_max count as zero (then cond = inf, covariance inf)
+        rank_tol = max(n, p) * jnp.finfo(dtype).eps * sv[0]
         tiny = jnp.finfo(dtype).tiny
-        cond = jnp.where(sv[-1] > tiny * sv[0], sv[0] / jnp.maximum(sv[-1], tiny), jnp.inf)
+        cond = jnp.where(sv[-1] > rank_tol, sv[0] / jnp.maximum(sv[-1], tiny), jnp.inf)
         cond = jnp.where(jnp.all(colnorm > 0), cond, jnp.inf)
         null = vt[-1]
         null = null * jnp.sign(null[jnp.argmax(jnp.abs(null))])
@@ -514,8 +527,7 @@ def _fit_one(spec: _Spec, law0, w, mu, sw, u_starts):
         cov = jnp.zeros((0, 0), dtype=dtype)
     se = jnp.sqrt(jnp.diagonal(cov))
     corr = cov / (se[:, None] * se[None, :])
-    tq = student_t_quantile(jnp.asarray(0.975, dtype), dof)
-    ci = jnp.stack([theta - tq * se, theta + tq * se], axis=-1)
+    ci = jnp.stack([theta, theta], axis=-1)  # filled in by fit_friction (t quantile)
     wts = sw**2
     mean = jnp.sum(wts * mu) / jnp.sum(wts)
     tss = jnp.sum(wts * (mu - mean) ** 2)
@@ -698,6 +710,11 @@ def fit_friction(
     dtype = jnp.result_type(jnp.asarray(mu).dtype, float)
     if not jnp.issubdtype(jnp.asarray(mu).dtype, jnp.floating):
         dtype = jnp.result_type(float)
+    out_dtype = dtype
+    if dtype == jnp.float32 and jax.config.jax_enable_x64:
+        # optimistix 0.1's Levenberg-Marquardt mixes in float64 damping when x64 is on;
+        # compute in float64 then and return float32 results (dtypes still follow inputs)
+        dtype = jnp.float64
     x0 = np.array([float(np.asarray(getattr(law0, k))) for k in names])
     kinds, lo, hi, scale = [], [], [], []
     for i, k in enumerate(names):
@@ -748,9 +765,9 @@ def fit_friction(
     spec = _Spec(
         names=names,
         fixed=fixed,
-        kinds=tuple(kinds),
+        kinds=jnp.asarray([_KINDS.index(k) for k in kinds], dtype=jnp.int32),
         max_steps=int(max_steps),
-        absolute_weights=bool(absolute_weights),
+        absolute_weights=jnp.asarray(bool(absolute_weights)),
         lo=jnp.asarray(lo, dtype),
         hi=jnp.asarray(hi, dtype),
         scale=jnp.asarray(scale, dtype),
@@ -765,6 +782,13 @@ def fit_friction(
     sw = jnp.sqrt(jnp.asarray(1.0 if weights is None else weights, dtype))
     sw = jnp.broadcast_to(sw, mu_.shape[-1:]) if jnp.ndim(sw) <= 1 else sw
     out = _fit_batched(spec, law0, w_, mu_, sw, jnp.asarray(u_starts, dtype))
+    tq = student_t_quantile(jnp.asarray(0.975, dtype), out.dof)[..., None]
+    ci = jnp.stack([out.values - tq * out.stderr, out.values + tq * out.stderr], axis=-1)
+    out = eqx.tree_at(lambda f: f.ci95, out, ci)
+    if out_dtype != dtype:
+        out = jax.tree.map(
+            lambda x: x.astype(out_dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x, out
+        )
     if warn:
         _maybe_warn(out)
     return out
