@@ -4,6 +4,10 @@ Each figure function takes data objects returned by the library (or a few arrays
 given `ax` (or a new figure), and returns the matplotlib `Figure`.
 """
 
+from ._basins import (
+    basin_map_figure as basin_map_figure,
+    basin_sweep_figure as basin_sweep_figure,
+)
 from ._bifurcation import bifurcation_diagram as bifurcation_diagram
 from ._common import save_figure as save_figure
 from ._fit import fit_figure as fit_figure
