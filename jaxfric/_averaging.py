@@ -56,7 +56,7 @@ from ._friction import _float_array, AbstractFrictionLaw, Cubic, ExponentialDeca
 from ._oscillator import BeltOscillator
 
 
-_METHODS = ("quadrature", "closed", "series")
+_METHODS = ("quadrature", "sliding", "closed", "series")
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -124,6 +124,15 @@ def _friction_average_quadrature(osc: BeltOscillator, A: Array, n: int) -> Array
     return jnp.where(sliding, slide, cross)
 
 
+def _friction_average_sliding(osc: BeltOscillator, A: Array, n: int) -> Array:
+    """As the quadrature, but with the forward-slip law mu(w) for every w (no sign switch)."""
+    law, V0 = osc.law, osc.V0
+    dtype = jnp.result_type(A, _dtype(osc))
+    t = jnp.arange(n, dtype=dtype) * (2 * jnp.pi / n)
+    c = jnp.cos(t)
+    return jnp.mean((law(V0 - A * c) - law(V0)) * c)
+
+
 def _friction_average_closed(osc: BeltOscillator, A: Array, method: str, n_terms) -> Array:
     law, V0 = osc.law, osc.V0
     if isinstance(law, ExponentialDecay):
@@ -157,6 +166,8 @@ def _rate_scalar(osc: BeltOscillator, A: Array, method: str, n_nodes: int, n_ter
     a = jnp.abs(A)
     if method == "quadrature":
         fr = _friction_average_quadrature(osc, a, n_nodes)
+    elif method == "sliding":
+        fr = _friction_average_sliding(osc, a, n_nodes)
     else:
         fr = _friction_average_closed(osc, a, method, n_terms)
     return sgn * (-osc.D * a + fr)
@@ -183,15 +194,22 @@ def amplitude_rate(
     - cubic law: $g = -K_1 A / 2 - 3 K_3 A^3 / 8$ (eq. 34).
 
     `method="series"` is the paper's eq. (18) truncated after `n_terms` terms (exponential law).
-    For $A > V_0$ the closed forms continue the sliding law analytically, while the quadrature
-    uses $\operatorname{sign}(w)\mu(|w|)$ (the two then differ; such amplitudes are invalid
-    anyway, cond. 3). $g$ is extended to $A < 0$ as an odd function.
+
+    For $A > V_0$ the harmonic orbit would cross the stick line; such amplitudes are invalid
+    (cond. 3) and there are two ways to continue $g$: `method="quadrature"` uses
+    $\operatorname{sign}(w)\mu(|w|)$ (the Filippov right-hand side: $g$ then drops steeply just
+    above $V_0$, which produces a spurious root there, flagged invalid), while
+    `method="sliding"` (trapezoid, any law) and the closed forms continue the forward-slip law
+    $\mu(w)$ to $w < 0$, as the paper's analysis of section 4 does (the borders B1/B2 of Fig. 15
+    refer to this continuation). Both agree for $A \le V_0$. $g$ is extended to $A < 0$ as an
+    odd function.
 
     **Arguments:**
 
     - `osc`: the [`jaxfric.BeltOscillator`][].
     - `A`: amplitudes (any shape).
-    - `method`: `"quadrature"` (any law), `"closed"` or `"series"`.
+    - `method`: `"quadrature"` (any law), `"sliding"` (any law, analytic continuation beyond
+      $V_0$), `"closed"` or `"series"`.
     - `n_nodes`: quadrature nodes (trapezoid on the circle; Gauss-Legendre per smooth piece).
     - `n_terms`: number of series terms for `method="series"`.
 

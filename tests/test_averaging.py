@@ -452,3 +452,38 @@ def test_bad_input(paper):
         jf.bifurcation_diagram(paper, "nope", jnp.ones(3))
     with pytest.raises(TypeError):
         jf.averaging(paper.law)
+
+
+def test_sliding_method_matches_closed_beyond_V0(paper):
+    A = jnp.linspace(0.0, 1.5, 31)
+    np.testing.assert_allclose(
+        np.asarray(jf.amplitude_rate(paper, A, method="sliding")),
+        np.asarray(jf.amplitude_rate(paper, A, method="closed")),
+        atol=1e-13,
+    )
+
+
+def test_figures(tmp_path, paper):
+    import jaxfric.plot as jp
+
+    av = jf.averaging(paper)
+    sm = jf.stability_map(
+        paper, ("D", jnp.linspace(0, 0.1, 9)), ("alpha", jnp.linspace(0.5, 6, 8)), method="closed"
+    )
+    bd = jf.bifurcation_diagram(paper, "D", jnp.linspace(0.0, 0.08, 9), method="closed")
+    qm = jf.quadrant_map(
+        jnp.linspace(-0.2, 0.2, 11), jnp.linspace(-1, 1, 11), V0=0.5, stick_slip_radius=0.7
+    )
+    fm = jf.friction_plane_map(jnp.linspace(-2, 2, 11), jnp.linspace(-2, 2, 11), D=0.04, V0=0.5)
+    figs = [
+        jp.amplitude_rate_figure(av),
+        jp.stability_map_figure(sm),
+        jp.averaged_bifurcation_figure(bd),
+        jp.portrait_section_figure(bd),
+        jp.quadrant_map_figure(qm),
+        jp.friction_plane_section_figure(fm),
+        jp.friction_planes_figure(fm.planes, point=(-0.5, 0.2, 0.3)),
+    ]
+    for i, fig in enumerate(figs):
+        path = jp.save_figure(fig, tmp_path / f"fig{i}.png")
+        assert (tmp_path / f"fig{i}.png").stat().st_size > 1000, path

@@ -11,4 +11,13 @@ from ._basins import (
 from ._bifurcation import bifurcation_diagram as bifurcation_diagram
 from ._common import save_figure as save_figure
 from ._fit import fit_figure as fit_figure
+from ._maps import (
+    amplitude_rate_figure as amplitude_rate_figure,
+    averaged_bifurcation_figure as averaged_bifurcation_figure,
+    friction_plane_section_figure as friction_plane_section_figure,
+    friction_planes_figure as friction_planes_figure,
+    portrait_section_figure as portrait_section_figure,
+    quadrant_map_figure as quadrant_map_figure,
+    stability_map_figure as stability_map_figure,
+)
 from ._phase import phase_portrait as phase_portrait, time_series as time_series
