@@ -349,6 +349,15 @@ class FitResult(eqx.Module):
         """Name of the optimistix result code (unbatched results only)."""
         return _result_name(self.result)
 
+    @property
+    def indistinguishable(self) -> tuple[str, ...]:
+        """Names of the parameters the data cannot tell apart (empty when identifiable):
+        the large components (>= 1/4 of the largest) of `null_direction`. Unbatched only."""
+        if bool(self.identifiable):
+            return ()
+        v = np.abs(np.asarray(self.null_direction))
+        return tuple(self.names[i] for i in np.argsort(-v) if v[i] >= 0.25 * v.max())
+
     def parameter(self, name: str) -> tuple[Array, Array, Array]:
         """`(value, stderr, ci95)` of one fitted parameter by name."""
         if name not in self.names:
@@ -405,10 +414,9 @@ class FitResult(eqx.Module):
         return "\n".join(lines)
 
     def __str__(self):
-        try:
-            return self.summary()
-        except TypeError:  # batched
+        if np.ndim(self.values) != 1:  # batched
             return repr(self)
+        return self.summary()
 
 
 def _identifiability_message(fit: FitResult, corr_threshold: float = 0.99) -> str:

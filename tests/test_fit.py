@@ -197,6 +197,7 @@ def test_unidentifiable_cubic_on_short_range_warns_naming_parameters():
         assert name in msg
     assert "cannot be told apart" in msg and "corr(" in msg
     assert not bool(fit.identifiable) and float(fit.condition_number) > 1e4
+    assert set(fit.indistinguishable) == {"mu0", "k1", "k2", "k3"}
     # the same law over a wide range is fine (no warning: filterwarnings = error)
     fit = jf.fit_friction("cubic", W, _data(9))
     assert bool(fit.identifiable)
@@ -210,6 +211,7 @@ def test_rank_deficient_names_the_degenerate_pair():
         fit = jf.fit_friction(TRUE, w, mu, fixed=("alpha",))
     assert not bool(fit.identifiable)
     assert not np.all(np.isfinite(np.asarray(fit.stderr)))
+    assert fit.indistinguishable == ("mu_inf", "dmu") or fit.indistinguishable == ("dmu", "mu_inf")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         jf.fit_friction(TRUE, w, mu, fixed=("alpha",), warn=False)
@@ -504,6 +506,13 @@ def test_trajectory_fit_smooth_switch_short_recording():
     assert np.all((ci[:, 0] <= truth) & (truth <= ci[:, 1])), (fit.values, ci)
     assert abs(float(fit.sigma) - 0.002) < 0.0006
     assert "mu_inf" in fit.summary()
+    # with velocities observed as well (noise-free here: they only add information)
+    sol_v = jf.simulate(osc, y0, 8.0, dt=0.02, switch="smooth", eps=1e-3, saveat=jf.SaveAt(ts=ts))
+    v = np.asarray(sol_v.ys[:, 1]) + 0.002 * np.random.default_rng(5).standard_normal(len(ts))
+    fit_v = jf.fit_trajectory(osc0, ts, xi, v=v, y0=y0, switch="smooth", eps=1e-3, dt=0.02)
+    ci = np.asarray(fit_v.ci95)
+    assert np.all((ci[:, 0] <= truth) & (truth <= ci[:, 1])), (fit_v.values, ci)
+    assert np.all(np.asarray(fit_v.stderr) < np.asarray(fit.stderr))
 
 
 @pytest.mark.slow
