@@ -49,7 +49,7 @@ def example_oscillator(example: str, D: float | None = None):
         return osc, (0.034, 0.05)
     if example == "cubic":
         law = jf.Cubic(mu0=0.4, k1=-0.3, k2=0.0, k3=0.2)
-        return jf.BeltOscillator(D=0.05 if D is None else D, V0=0.5556, law=law), (0.045, 0.06)
+        return jf.BeltOscillator(D=0.05 if D is None else D, V0=0.5556, law=law), (0.03, 0.06)
     raise ValueError(f"--example must be one of {EXAMPLES}, got {example!r}")
 
 

@@ -1128,6 +1128,10 @@ def continue_cycles(
                 grazing, grazing_A = float(xg0[0] * scale), float(xg0[1])
             if stop_at_grazing:
                 reason = "grazing"
+                if okg:  # end the branch exactly at the grazing point
+                    pts.pop()
+                    val_g, _, mult_g, aux_g = evaluate(xg)
+                    record(xg, val_g, mult_g, aux_g)
                 x, t = y, tn
                 break
         x, t = y, tn
@@ -1216,7 +1220,7 @@ class NumericalBifurcationDiagram(eqx.Module):
     - `branches`: tuple of [`jaxfric.CycleBranch`][] (sliding cycles).
     - `stick_slip`: a [`jaxfric.StickSlipBranch`][] over `parameter_grid`.
     - `parameter_grid`: the grid of the stick-slip branch and the averaged prediction.
-    - `averaged`: the first-order averaging prediction on `parameter_grid`, a
+    - `averaged`: the first-order averaging prediction (on a finer grid of the range), a
       [`jaxfric.BifurcationDiagram`][] of `jaxfric.bifurcation_diagram` (`None` if unavailable).
     - `linear_border`: the parameter value where the extended damping $K_1$ vanishes in the
       range (NaN if none).
@@ -1379,7 +1383,7 @@ def numerical_bifurcation_diagram(
     ssb = stick_slip_branch(
         osc, name, jnp.asarray(grid), dt=dt_, solver=solver, max_time=stick_slip_max_time
     )
-    averaged = _averaged(osc, name, grid)
+    averaged = _averaged(osc, name, np.linspace(lo, hi, max(4 * int(n), 201)))
     K1 = np.array(
         [float(_osc_at(osc, name, float(p)).linear_stability().extended_damping) for p in grid]
     )

@@ -336,14 +336,18 @@ def test_stick_slip_period_vs_long_simulation():
     assert periods[-1] == pytest.approx(float(ss.period), abs=1e-8)
 
 
-def test_stick_slip_cycle_vs_simulate_if_available():
-    if not hasattr(jf, "simulate"):
-        pytest.skip("jf.simulate not available")
+def test_stick_slip_cycle_vs_simulate():
+    """jf.simulate (exact Filippov switch, the integrator's own event handling) from the
+    stick-exit state returns to it after one and after five periods."""
     osc = _paper(0.03)
     ss = jf.stick_slip_cycle(osc)
     ye = osc.stick_exit_state()
-    sol = jf.simulate(osc, ye, float(ss.period), dt=0.002, solver="rk4")
-    np.testing.assert_allclose(np.asarray(sol.y1), np.asarray(ye), atol=1e-6)
+    for k in (1, 5):
+        sol = jf.simulate(osc, ye, k * float(ss.period), dt=0.01, solver="dp5")
+        np.testing.assert_allclose(np.asarray(sol.y1), np.asarray(ye), rtol=0, atol=1e-9)
+    # and it is not periodic with a slightly different period
+    sol = jf.simulate(osc, ye, float(ss.period) * (1 + 1e-3), dt=0.01, solver="dp5")
+    assert np.max(np.abs(np.asarray(sol.y1) - np.asarray(ye))) > 1e-5
 
 
 def test_stick_slip_decays_for_supercritical_cubic():
@@ -363,3 +367,52 @@ def test_stick_slip_branch_lanes_equal_single():
         ss = jf.stick_slip_cycle(_paper(D))
         assert float(br.cycles.period[i]) == pytest.approx(float(ss.period), rel=1e-12)
         assert bool(br.cycles.exists[i]) == bool(ss.exists)
+
+
+def test_float32_dtype_kept():
+    law = jf.ExponentialDecay(
+        mu_inf=jnp.float32(0.25), dmu=jnp.float32(0.15), alpha=jnp.float32(3.6)
+    )
+    osc = jf.BeltOscillator(D=jnp.float32(0.04), V0=jnp.float32(0.5556), law=law)
+    rm = jf.return_map(osc, jnp.asarray([0.1, 0.2], jnp.float32), derivative=True)
+    assert rm.image.dtype == jnp.float32
+    assert rm.derivative.dtype == jnp.float32
+    ref = jf.return_map(_paper(0.04).replace(V0=0.5556), jnp.asarray([0.1, 0.2]))
+    np.testing.assert_allclose(np.asarray(rm.image), np.asarray(ref.image), atol=1e-5)
+
+
+def test_find_limit_cycles_bad_input():
+    osc = _paper(0.04)
+    with pytest.raises(ValueError, match="amplitudes"):
+        jf.find_limit_cycles(osc, amplitudes=(0.0, 0.5))
+    with pytest.raises(ValueError, match="lo < hi|amplitudes"):
+        jf.find_limit_cycles(osc, amplitudes=(0.5, 0.1))
+    with pytest.raises(ValueError, match="n must be"):
+        jf.find_limit_cycles(osc, amplitudes=(0.1, 0.5), n=1)
+    with pytest.raises(ValueError, match="unknown parameter"):
+        jf.continue_cycles(osc, "E", amplitude=0.24)
+    with pytest.raises(ValueError, match="direction"):
+        jf.continue_cycles(osc, "D", amplitude=0.24, direction=0)
+
+
+@pytest.mark.slow
+def test_cli_bifurcation_writes_figure_and_data(tmp_path):
+    import csv
+    import json
+
+    from jaxfric import cli
+
+    out = tmp_path / "bif"
+    rc = cli.main(["bifurcation", "--example", "cubic", "--quick", "--out", str(out)])
+    assert rc == 0
+    for suffix in (".png", ".json", "_branches.csv", "_stick_slip.csv"):
+        assert (out / f"bifurcation_D{suffix}").stat().st_size > 0
+    data = json.loads((out / "bifurcation_D.json").read_text())
+    (br,) = data["branches"]
+    K1_border = data["linear_border"]
+    assert abs(br["hopf"] - K1_border) / K1_border < 1e-3
+    assert all(br["stable"][:-1])
+    with open(out / "bifurcation_D_branches.csv") as f:
+        rows = list(csv.reader(f))
+    assert rows[0][1] == "D" and len(rows) > 5
+    assert cli.main(["bifurcation", "--param", "E", "--out", str(out)]) == 2

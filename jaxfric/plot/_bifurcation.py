@@ -115,6 +115,8 @@ def bifurcation_diagram(
             if not np.any(np.isfinite(a)):
                 continue
             for mask, style in ((S[:, j], "-"), (~S[:, j], "--")):
+                if not np.any(mask & np.isfinite(a)):
+                    continue
                 ax.plot(
                     p,
                     np.where(mask, a, np.nan),
