@@ -66,6 +66,12 @@ class UniformSamples(eqx.Module):
     v_range: tuple = eqx.field(static=True)
     seed: int = eqx.field(static=True, default=0)
 
+    def __init__(self, n, x_range, v_range, seed=0):
+        self.n = int(n)
+        self.x_range = tuple(float(x) for x in x_range)
+        self.v_range = tuple(float(x) for x in v_range)
+        self.seed = int(seed)
+
     def __check_init__(self):
         if int(self.n) <= 0:
             raise ValueError(f"UniformSamples.n must be a positive integer, got {self.n}")
