@@ -16,6 +16,7 @@ def _enable_x64() -> None:
 # Subcommand modules: each defines `register(subparsers)` that adds its parser(s) and sets
 # `func` to a function `(args) -> int`. Add one line per module here.
 COMMAND_MODULES = [
+    "jaxfric._cli_analyze",
     "jaxfric._cli_basins",
     "jaxfric._cli_bifurcation",
     "jaxfric._cli_demo",

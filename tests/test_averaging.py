@@ -487,3 +487,84 @@ def test_figures(tmp_path, paper):
     for i, fig in enumerate(figs):
         path = jp.save_figure(fig, tmp_path / f"fig{i}.png")
         assert (tmp_path / f"fig{i}.png").stat().st_size > 1000, path
+
+
+# ----------------------------------------------------------------------------- CLI
+def test_cli_analyze_paper(capsys):
+    import json
+
+    from jaxfric.cli import main
+
+    assert main(["analyze", "--paper", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert round(res["hopf_border"]["value"], 5) == 0.03654
+    assert res["averaging"]["hopf_type"] == "subcritical"
+    assert res["linear_stability"]["stable"] is True
+    cyc = res["averaging"]["cycles"][0]
+    assert cyc["valid"] and not cyc["stable"]
+    assert abs(res["hopf_border"]["physical"]["d"] - 2 * 5000 * 0.0365405264738854) < 1e-6
+    assert main(["analyze", "--paper", "--D", "0.03"]) == 0
+    out = capsys.readouterr().out
+    assert "unstable focus" in out and "subcritical" in out
+
+
+def test_cli_analyze_toml_and_dimensionless(tmp_path, capsys):
+    import json
+
+    from jaxfric.cli import main
+
+    cfg = tmp_path / "osc.toml"
+    cfg.write_text(
+        'units = "dimensionless"\n[oscillator]\nD = 0.02\nV0 = 0.5\n'
+        '[law]\nname = "cubic"\nmu0 = 0.4\nk1 = -0.1\nk2 = 0.05\nk3 = 0.2\n'
+    )
+    assert main(["analyze", "--config", str(cfg), "--json", "--border", "k1"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    # K1 = 2D + k1 + 2 k2 V0 + 3 k3 V0^2 = 0.04 - 0.1 + 0.05 + 0.15 = 0.14; border k1 = -0.1 - 0.14
+    assert abs(res["linear_stability"]["extended_damping"] - 0.14) < 1e-14
+    assert abs(res["hopf_border"]["value"] + 0.24) < 1e-12
+    assert res["averaging"]["hopf_type"] == "supercritical"
+    # flags override the file
+    assert main(["analyze", "--config", str(cfg), "--json", "--D", "-0.0"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["dimensionless"]["D"] == 0.0
+
+
+@pytest.mark.parametrize(
+    "argv,match",
+    [
+        (["--law", "foo", "--D", "0.1", "--V0", "1"], "unknown friction law"),
+        (["--D", "0.1", "--V0", "1"], "no friction law"),
+        (["--paper", "--V0", "0.3"], "not V0"),
+        (["--law", "exponential", "--law-param", "alpha", "--D", "0.1", "--V0", "1"], "NAME=VALUE"),
+        (
+            ["--law", "exponential", "--law-param", "beta=1", "--D", "0.1", "--V0", "1"],
+            "parameters are",
+        ),
+        (["--paper", "--D", "-1"], "D"),
+        (["--config", "/nonexistent.toml"], "not found"),
+        (
+            [
+                "--law",
+                "cubic",
+                "--law-param",
+                "mu0=0.4",
+                "--law-param",
+                "k1=0",
+                "--law-param",
+                "k2=0",
+                "--law-param",
+                "k3=0",
+                "--D",
+                "0.1",
+            ],
+            "need",
+        ),
+    ],
+)
+def test_cli_analyze_errors(argv, match, capsys):
+    from jaxfric.cli import main
+
+    assert main(["analyze", *argv]) == 2
+    err = capsys.readouterr().err
+    assert "error" in err and match in err, err
