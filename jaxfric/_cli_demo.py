@@ -190,7 +190,7 @@ def run(args) -> int:
         "fractions": fr,
         "min_disturbance": float(bm.min_disturbance),
     }
-    fig = jp.basin_map(bm)
+    fig = jp.basin_map_figure(bm)
     path = jp.save_figure(fig, os.path.join(out, "basin_map.png"))
     summary["figures"]["basin_map"] = path
 
@@ -206,7 +206,7 @@ def run(args) -> int:
     smap = jf.stability_map(
         osc, ("D", jnp.linspace(0.0, 0.1, m)), ("alpha", jnp.linspace(0.1, 10.0, m))
     )
-    fig = jp.stability_map(smap)
+    fig = jp.stability_map_figure(smap)
     path = jp.save_figure(fig, os.path.join(out, "fig09_D_alpha_map.png"))
     summary["figures"]["D_alpha_map"] = path
 

@@ -870,6 +870,8 @@ class LawComparison(eqx.Module):
         for i, (f, d, wt) in enumerate(zip(self.fits, self.delta, self.weights)):
             params = ", ".join(f"{n}={float(v):.4g}" for n, v in zip(f.names, f.values))
             flag = "" if bool(f.identifiable) else "  (not identifiable)"
+            if not bool(f.success):
+                flag += f"  (optimiser: {f.result_name})"
             lines.append(
                 f"{i + 1:<5}{type(f.law).__name__:<18}{len(f.names):>3}"
                 f"{float(f.r_squared):>12.6f}{float(f.aic):>13.4f}{float(f.bic):>13.4f}"
@@ -1290,7 +1292,8 @@ def fit_trajectory(
     **Arguments:**
 
     - `osc0`: starting oscillator (dimensionless; its values start the fit).
-    - `ts`: observation times (dimensionless, increasing, `ts[0] >= 0`).
+    - `ts`: observation times (dimensionless, increasing, `ts[0] >= 0`; convert a physical
+      recording with `osc.from_physical_time` and `osc.from_physical_state`).
     - `xi`: observed positions at `ts`; `v`: optional observed velocities.
     - `y0`: initial state `(xi, xi')` at time 0 (default: the first observation, with `v[0]`
       or 0 velocity).

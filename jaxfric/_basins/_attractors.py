@@ -256,6 +256,7 @@ def find_attractors(
     t_max: float = 20000.0,
     n_scan: int = 256,
     cycles=None,
+    cycle_search: str = "orbits",
 ) -> Attractors:
     r"""Find the attractors and the section structure of `osc` (see the module docstring).
 
@@ -266,8 +267,12 @@ def find_attractors(
     - `dt`: RK4 step of the lane kernel (dimensionless time).
     - `t_max`: time horizon of a trajectory (beyond it: `UNRESOLVED`).
     - `n_scan`: number of section amplitudes scanned for sign changes of $P(A) - A$.
-    - `cycles`: optional known cycle section amplitudes (e.g. from `jf.find_limit_cycles`);
-      each is re-polished as a fixed point of the numerical return map used for the labels.
+    - `cycles`: optional known cycle section amplitudes; each is re-polished (bisection in a
+      narrow bracket) as a fixed point of the numerical return map used for the labels.
+    - `cycle_search`: how cycles are found when `cycles` is None: `"orbits"` (default:
+      [`jaxfric.find_limit_cycles`][], shooting with an order-8 RK method, on
+      $(10^{-3} A_\text{stick}, A_\text{stick})$, then polished as above) or `"scan"` (a scan of
+      `n_scan` amplitudes of this module's own return map for sign changes of $P(A) - A$).
 
     **Returns:** an [`jaxfric.Attractors`][].
     """
@@ -283,12 +288,21 @@ def find_attractors(
     a_big = 2.0 * (V0 + abs(x_exit - xs)) + 1.0
     a_stick, touches = _find_a_stick(osc, dt, a_big)
 
+    if cycle_search not in ("orbits", "scan"):
+        raise ValueError(f"cycle_search must be 'orbits' or 'scan', got {cycle_search!r}")
+    if cycles is None and cycle_search == "orbits":
+        from .._orbits import find_limit_cycles
+
+        found = find_limit_cycles(
+            osc, amplitudes=(1e-3 * a_stick, a_stick * (1 - 1e-6)), n=128, include_touching=False
+        )
+        cycles = [float(c.section_amplitude) for c in found]
     # scan of g(A) = P(A) - A on (0, a_stick)
     grid = a_stick * (np.arange(1, n_scan) / n_scan)
-    A1, _, stt = return_map_numeric(osc, grid, dt=dt)
-    ok = stt == 1
-    g = np.where(ok, A1 - grid, np.nan)
-    # sign at 0 from linear stability: decreasing if stable
+    if cycles is None:
+        A1, _, stt = return_map_numeric(osc, grid, dt=dt)
+        ok = stt == 1
+        g = np.where(ok, A1 - grid, np.nan)
     brackets = []
     if cycles is not None:
         for c in np.atleast_1d(np.asarray(cycles, float)):
