@@ -258,14 +258,7 @@ def analyze(osc, *, border="D", method="sliding", amax=2.0) -> dict:
     out["hopf_border"] = hb
     if sc is not None:
         out["physical"] = {
-            "m": _f(sc.m),
-            "c": _f(sc.c),
-            "d": _f(sc.d),
-            "N": _f(sc.N),
-            "v0": _f(sc.v0),
-            "omega0": _f(sc.omega0),
-            "L": _f(sc.L),
-            "velocity_scale": _f(sc.velocity),
+            **sc.summary(),
             "steady_state_x": _f(osc.steady_state() * sc.L),
             "extended_damping_d_plus_N_slope": _f(st.extended_damping * sc.m * sc.omega0),
         }

@@ -52,16 +52,7 @@ def oscillator_summary(osc) -> dict:
     }
     sc = osc.scales
     if sc is not None:
-        out["physical"] = {
-            "m": _f(sc.m),
-            "c": _f(sc.c),
-            "d": _f(sc.d),
-            "N": _f(sc.N),
-            "v0": _f(sc.v0),
-            "omega0": _f(sc.omega0),
-            "L": _f(sc.L),
-            "velocity_scale": _f(sc.velocity),
-        }
+        out["physical"] = sc.summary()
     return out
 
 

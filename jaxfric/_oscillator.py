@@ -51,6 +51,21 @@ class Scales(eqx.Module):
         """Time scale $1/\\omega_0$ in s."""
         return 1.0 / self.omega0
 
+    def summary(self) -> dict[str, float]:
+        """The physical parameters and scales as a JSON-friendly dict of Python floats
+        (`m`, `c`, `d`, `N`, `v0`, `omega0`, `L`, `velocity_scale`; SI units)."""
+        vals = {
+            "m": self.m,
+            "c": self.c,
+            "d": self.d,
+            "N": self.N,
+            "v0": self.v0,
+            "omega0": self.omega0,
+            "L": self.L,
+            "velocity_scale": self.velocity,
+        }
+        return {k: float(np.asarray(v)) for k, v in vals.items()}
+
 
 class LinearStability(eqx.Module):
     r"""Linear stability of steady sliding, eqs. (6)-(9).
