@@ -125,8 +125,48 @@ def hermite_root(q0, q1, dq0, dq1, iters: int = 4):
     return s
 
 
+class Proposal(NamedTuple):
+    """The RK4 end point of the current step of every lane (before events are checked):
+    position, velocity and the acceleration there (in the lane's current mode)."""
+
+    xi: jnp.ndarray
+    v: jnp.ndarray
+    a: jnp.ndarray
+
+
+def propose(osc, ln: Lanes) -> Proposal:
+    """The RK4 step of every lane from its state with its step length `ln.h`."""
+    xi1, v1 = rk4(osc, ln.xi, ln.v, ln.a, ln.d, ln.h)
+    return Proposal(xi1, v1, osc.acceleration(xi1, v1, ln.d))
+
+
 def step(osc, ln: Lanes, dt, *, detect_section: bool = True, resolve_stick: bool = False):
     """Advance every lane by one (possibly rejected) step; see the module docstring.
+
+    `step(osc, ln, dt) == accept(osc, ln, propose(osc, ln), dt)`.
+
+    **Returns:** `(new_lanes, StepEvents)`.
+    """
+    return accept(
+        osc, ln, propose(osc, ln), dt, detect_section=detect_section, resolve_stick=resolve_stick
+    )
+
+
+def accept(
+    osc,
+    ln: Lanes,
+    pr: Proposal,
+    dt,
+    *,
+    detect_section: bool = True,
+    resolve_stick: bool = False,
+):
+    """Check the proposed step `pr = propose(osc, ln)` for events and land or accept it.
+
+    Split from [`propose`][] for speed: XLA:CPU recomputes cheap elementwise producers inside
+    every consumer fusion, so a work queue that carries the proposal through its loop
+    (computed once at the end of the previous step) keeps the RK4 combination out of the
+    dozen fusions of the event logic. The results are the same bit for bit.
 
     **Returns:** `(new_lanes, StepEvents)`.
     """
@@ -135,8 +175,7 @@ def step(osc, ln: Lanes, dt, *, detect_section: bool = True, resolve_stick: bool
     mu0 = osc.mu_static
     xs = osc.steady_state()
     h = ln.h
-    xi1, v1 = rk4(osc, ln.xi, ln.v, ln.a, ln.d, h)
-    a1 = osc.acceleration(xi1, v1, ln.d)
+    xi1, v1, a1 = pr
 
     retry = ln.pend != PEND_NONE
     w0 = ln.d * (V0 - ln.v)
@@ -144,17 +183,17 @@ def step(osc, ln: Lanes, dt, *, detect_section: bool = True, resolve_stick: bool
     # crossing of w = 0 into the other slip direction; a step that starts on the line (after a
     # reversal) and comes back across it within the step counts too
     line = (~retry) & (((w0 > 0) & (w1 <= 0)) | ((w0 == 0) & (w1 < 0)))
-    inf = jnp.asarray(jnp.inf, xi1.dtype)
-    s_line = jnp.where(line, hermite_root(ln.v - V0, v1 - V0, h * ln.a, h * a1), inf)
     if detect_section:
         sec = (~retry) & (ln.d > 0) & (ln.v > 0) & (v1 <= 0)
-        s_sec = jnp.where(sec, hermite_root(ln.v, v1, h * ln.a, h * a1), inf)
     else:
         sec = jnp.zeros_like(line)
-        s_sec = jnp.full_like(s_line, jnp.inf)
+    # the two crossings exclude each other (a line crossing ends at xi' = V0 > 0 in forward slip
+    # or starts from it in backward slip; the section needs forward slip and ends at xi' <= 0), so
+    # one root find serves both: of xi' - V0 on a line crossing, of xi' on a section crossing
     event = line | sec
-    s = jnp.clip(jnp.minimum(s_line, s_sec), 1e-6, 1.0)
-    typ = jnp.where(s_line <= s_sec, PEND_LINE, PEND_SECTION).astype(jnp.int32)
+    off = jnp.where(line, V0, jnp.zeros_like(v1))
+    s = jnp.clip(hermite_root(ln.v - off, v1 - off, h * ln.a, h * a1), 1e-6, 1.0)
+    typ = jnp.where(line, PEND_LINE, PEND_SECTION).astype(jnp.int32)
 
     land_line = retry & (ln.pend == PEND_LINE)
     land_sec = retry & (ln.pend == PEND_SECTION)

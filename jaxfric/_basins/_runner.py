@@ -479,7 +479,7 @@ def basins(
     coordinates: str = "dimensionless",
     dt: float = 0.05,
     t_max: float = 20000.0,
-    chunk_size: int = 65536,
+    chunk_size: int = 262144,
     lanes: int = 4096,
     devices=None,
     checkpoint: str | os.PathLike | None = None,
