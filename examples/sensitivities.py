@@ -13,7 +13,7 @@ Three kinds of derivative for the paper's example (section 3.3, exponential law 
 3. Functionals of a simulated stick-slip motion at D = 0.03 (exact Filippov switch,
    `jf.simulate`): the time-averaged energy $\bar E = \langle (\xi'^2 + (\xi - \xi_S)^2)/2
    \rangle$ and the position $\xi(t_1)$, differentiated with respect to $D$ and $\alpha$ through
-   the integrator (event times included). Quick mode uses forward mode (`jax.jacfwd` with
+   the integrator (event times included). Quick mode uses forward mode (`jax.jvp` with
    `kind="lax"`, cheap to compile); full mode adds reverse mode (`jax.jacrev`, i.e. `jax.grad`
    of each functional, through the default checkpointed loop).
 
@@ -105,32 +105,39 @@ p0 = jnp.array([float(sim_osc.D), float(sim_osc.law.alpha)])
 
 
 def functionals(p, kind):
+    """(E_bar, xi(t1), number of stick phases) of the motion with D, alpha = p."""
     o = sim_osc.replace(D=p[0], alpha=p[1])
     sol = jf.simulate(o, y0, t1, dt=0.01, saveat=jf.SaveAt(ts=ts), kind=kind)
     xi, v = sol.ys[:, 0], sol.ys[:, 1]
     energy = jnp.mean(0.5 * (v**2 + (xi - o.steady_state()) ** 2))
-    return jnp.stack([energy, sol.y1[0]])
+    return jnp.stack([energy, sol.y1[0], sol.n_sticks.astype(energy.dtype)])
 
 
-sol = jf.simulate(sim_osc, y0, t1, dt=0.01)
+# forward mode: one compiled jax.jvp gives the values (for the finite differences, too) and the
+# derivative along a direction; jax.jacfwd would be the same jvp, vmapped over both directions
+jvp = jax.jit(lambda p, dp: jax.jvp(lambda q: functionals(q, "lax"), (p,), (dp,)))
+eye = jnp.eye(2)
+with _common.Timer("jax.jvp through jf.simulate (lax loop)"):
+    F0, dF = (np.asarray(a) for a in jvp(p0, eye[0]))
+    J = np.stack([dF, np.asarray(jvp(p0, eye[1])[1])], axis=1)[:2]
 print(
     f"simulated motion at D = 0.03 from {np.round(np.asarray(y0), 4)} to t1 = {t1:g}: "
-    f"{int(sol.n_sticks)} stick phases, first at t = {float(sol.first_stick_time):.4g}"
+    f"{int(F0[2])} stick phase(s)"
 )
-with _common.Timer("jax.jacfwd through jf.simulate (lax loop)"):
-    J = np.asarray(jax.jit(jax.jacfwd(lambda p: functionals(p, "lax")))(p0))
 grads = {"fwd": J}
 if not opts.quick:
     # reverse mode: jax.jacrev = jax.grad of each output (one compilation for both)
     with _common.Timer("jax.jacrev through jf.simulate (checkpointed loop)"):
-        grads["rev"] = np.asarray(jax.jit(jax.jacrev(lambda p: functionals(p, "checkpointed")))(p0))
+        grads["rev"] = np.asarray(
+            jax.jit(jax.jacrev(lambda p: functionals(p, "checkpointed")[:2]))(p0)
+        )
 with _common.Timer("finite differences (simulation)"):
-    f = jax.jit(lambda p: functionals(p, "lax"))
-    F0 = np.asarray(f(p0))
     FD = np.zeros((2, 2))
     for j, h in enumerate((1e-6, 1e-5)):
-        e = jnp.zeros(2).at[j].set(h)
-        FD[:, j] = (np.asarray(f(p0 + e)) - np.asarray(f(p0 - e))) / (2 * h)
+        fp = np.asarray(jvp(p0 + h * eye[j], eye[j])[0])
+        fm = np.asarray(jvp(p0 - h * eye[j], eye[j])[0])
+        assert fp[2] == fm[2] == F0[2], "a stick phase appeared or vanished: smaller step"
+        FD[:, j] = (fp[:2] - fm[:2]) / (2 * h)
 print(f"E_bar = {F0[0]:.8g}, xi(t1) = {F0[1]:.8g}")
 print(header)
 names_f = ("E_bar", "xi(t1)")
