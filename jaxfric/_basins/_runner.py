@@ -480,7 +480,7 @@ def basins(
     dt: float = 0.05,
     t_max: float = 20000.0,
     chunk_size: int = 262144,
-    lanes: int = 4096,
+    lanes: int | None = None,
     devices=None,
     checkpoint: str | os.PathLike | None = None,
     progress: bool | None = None,
@@ -504,7 +504,9 @@ def basins(
     - `dt`: RK4 step (dimensionless time); `t_max`: horizon per trajectory, beyond it
       `UNRESOLVED`.
     - `chunk_size`: states per chunk (memory bound; results are written chunk by chunk).
-    - `lanes`: lanes of the work queue per device.
+    - `lanes`: lanes of the work queue per device (default: 4096, fewer for small chunks:
+      about a quarter of the states per device, at least 256, a power of two). The labels do
+      not depend on it.
     - `devices`: devices to shard each chunk over (default: `jax.local_devices()`).
     - `checkpoint`: a directory for chunk files and the manifest; a second identical call
       resumes. Needed for, or shared by, several `jax.distributed` processes.
@@ -532,7 +534,7 @@ def basins(
             raise ValueError(f"{name} must be a positive finite number, got {val}")
     if int(chunk_size) < 1:
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size}")
-    if int(lanes) < 1:
+    if lanes is not None and int(lanes) < 1:
         raise ValueError(f"lanes must be a positive integer, got {lanes}")
     for name in ("D", "V0"):
         if np.ndim(getattr(osc, name)) != 0:
@@ -557,6 +559,11 @@ def basins(
     per_dev = -(-chunk_size // nd)
     csize = nd * max(512, 1 << (per_dev - 1).bit_length())
     n_chunks = -(-spec.n // chunk_size)
+    if lanes is None:
+        # a few states per lane: fewer lanes cost less per step than the idle tail of a queue
+        # with about one state per lane (5000 samples: 1024 lanes ran 1.6x faster than 4096)
+        quarter = max(1, per_dev // 4)
+        lanes = min(4096, max(256, 1 << (quarter.bit_length() - 1)))
     lanes_dev = int(min(int(lanes), csize // nd))
     fn, sharding = _labeller(method, lanes_dev, devices)
 
