@@ -433,7 +433,11 @@ def _exact_step(osc, st: LaneState, t_target, dt, tab: ButcherTableau, max_iter:
     xi_exit = mu0 - 2.0 * D * V0
     h_exit = (xi_exit - st.xi) / V0
     exits = h_exit <= h_nom
-    t_stick = jnp.where(exits, st.t + jnp.maximum(h_exit, 0.0), st.t + h_nom)
+    # value t + max(h_exit, 0) (round-off may make h_exit slightly negative), derivative
+    # always that of h_exit: consistent with xi_exit even for a lane starting at the exit
+    # state (jnp.maximum would split the derivative at the tie h_exit = 0)
+    h_exit_pos = h_exit - sg(jnp.minimum(h_exit, 0.0))
+    t_stick = jnp.where(exits, st.t + h_exit_pos, st.t + h_nom)
     xi_stick = jnp.where(exits, xi_exit + jnp.zeros_like(st.xi), st.xi + V0 * h_nom)
     mode_stick = jnp.where(exits, SLIP_FORWARD, STICK).astype(jnp.int32)
 

@@ -507,3 +507,25 @@ def test_physical_units():
     np.testing.assert_allclose(np.asarray(phys.ts), np.array([5.0, 10.0]) / 5000.0)
     np.testing.assert_allclose(np.asarray(phys.ys[..., 0]), np.asarray(sol.ys[..., 0]) * 3.6e-4)
     np.testing.assert_allclose(np.asarray(phys.ys[..., 1]), np.asarray(sol.ys[..., 1]) * 1.8)
+
+
+def test_gradient_starting_exactly_at_the_stick_exit_state():
+    # A lane starting at (mu(0) - 2 D V0, V0) is on the stick/slip border: it leaves stick at
+    # once (h_exit = 0). The solution is still differentiable in D (one-sided finite
+    # differences agree); the derivative must not be split at the tie h_exit = 0.
+    osc = jf.BeltOscillator.paper_example(D=0.03)
+    y0 = jnp.asarray(osc.stick_exit_state())
+
+    def xi_end(D, kind):
+        sol = jf.simulate(osc.replace(D=D), y0, 15.0, dt=0.01, kind=kind)
+        return sol.ys[-1, 0]
+
+    D, h = 0.03, 1e-6
+    right = (xi_end(D + h, "lax") - xi_end(D, "lax")) / h
+    left = (xi_end(D, "lax") - xi_end(D - h, "lax")) / h
+    central = (xi_end(D + h, "lax") - xi_end(D - h, "lax")) / (2 * h)
+    assert float(right) == pytest.approx(float(left), rel=1e-4)  # differentiable here
+    fwd = jax.jacfwd(lambda d: xi_end(d, "lax"))(D)
+    rev = jax.grad(lambda d: xi_end(d, "checkpointed"))(D)
+    assert float(fwd) == pytest.approx(float(central), rel=1e-5)
+    assert float(rev) == pytest.approx(float(central), rel=1e-5)
