@@ -109,6 +109,8 @@ class ButcherTableau(NamedTuple):
 
     @property
     def fsal(self) -> bool:
+        """Whether the last stage is the solution (first same as last): its derivative is
+        reused as the first stage of the next step."""
         return self.c[-1] == 1.0 and tuple(self.a[-1]) == tuple(self.b[:-1]) and self.b[-1] == 0.0
 
 

@@ -150,6 +150,7 @@ class Attractors(eqx.Module):
 
     @property
     def stable_cycles(self) -> tuple:
+        """The stable sliding cycles (the attractors among `cycles`)."""
         return tuple(c for c in self.cycles if c.stable)
 
     def labels_present(self) -> list[int]:
@@ -158,6 +159,8 @@ class Attractors(eqx.Module):
         return labs
 
     def tables(self, osc) -> Tables:
+        """The fixed-size lookup tables (section brackets and their labels) the compiled
+        labelling kernel uses for `osc` (internal)."""
         dtype = jnp.result_type(osc.D)
         b = np.full(MAX_CYCLES, np.inf)
         cl = np.full(MAX_CYCLES, _CONTINUE, np.int32)

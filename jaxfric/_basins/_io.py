@@ -101,6 +101,7 @@ class LoadedBasinMap:
 
     @property
     def fractions(self) -> dict:
+        """`{label: fraction of the initial states}` as stored in the metadata."""
         return {int(k): v["fraction"] for k, v in self.metadata["labels"].items()}
 
 
