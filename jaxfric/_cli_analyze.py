@@ -144,10 +144,16 @@ def build_oscillator(args):
             if "name" in lw and lw.get("name") != law_p.get("name"):
                 law_p = {}
             law_p.update(lw)
+    # a flag overrides the preset/config value of its alternative (d vs D, c vs omega0);
+    # giving both alternatives as flags stays an error (below)
+    alternatives = {"d": "D", "D": "d", "c": "omega0", "omega0": "c"}
     for k in ("m", "c", "omega0", "d", "N", "v0", "D", "V0"):
         v = getattr(args, k)
         if v is not None:
             osc_p[k] = v
+            alt = alternatives.get(k)
+            if alt is not None and getattr(args, alt) is None:
+                osc_p.pop(alt, None)
     if args.law is not None:
         if args.law != law_p.get("name"):
             law_p = {}

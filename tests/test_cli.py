@@ -143,3 +143,13 @@ def test_demo_quick_writes_every_figure_and_library_numbers(tmp_path):
         float(c.section_amplitude), rel=0.1
     )
     assert np.isfinite(s["elapsed_seconds"])
+
+
+def test_analyze_flag_overrides_the_presets_alternative(capsys):
+    # --paper carries D; --d (physical damping) replaces it: d = 2 D m omega0 = 400 N s/m <-> D = 0.04
+    assert main(["analyze", "--paper", "--d", "400", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["dimensionless"]["D"] == pytest.approx(0.04, rel=1e-14)
+    # both alternatives as flags: an error naming them
+    assert main(["analyze", "--paper", "--d", "400", "--D", "0.04"]) == 2
+    assert "exactly one of d (N s/m) and D" in capsys.readouterr().err
