@@ -99,7 +99,8 @@ def run(args) -> int:
     summary["oscillator"] = s
 
     border = _f(jf.hopf_border(osc, "D"))
-    av = jf.averaging(osc)
+    # the paper's reading (section 3.1): the slip law continued beyond V0, as `jaxfric analyze`
+    av = jf.averaging(osc, method="sliding")
     print("== First-order averaging (sections 3.1-3.2) ==")
     print(f"  Hopf border (g'(0) = 0): D = {border:.6g}; type: {av.hopf_type}")
     print(
