@@ -45,6 +45,7 @@ import diffrax
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
+from _machine import cpu_model
 
 import jaxfric as jf
 
@@ -110,17 +111,8 @@ def time_labels(fn, repeat, stats=None):
 
 
 def machine():
-    model = platform.processor()
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    model = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
     return {
-        "cpu_model": model,
+        "cpu_model": cpu_model(),
         "nproc": os.cpu_count(),
         "os": platform.platform(),
     }

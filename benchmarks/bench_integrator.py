@@ -61,6 +61,7 @@ import jax.lax as lax
 import jax.numpy as jnp
 import numpy as np
 import scipy
+from _machine import cpu_model
 from scipy.integrate import solve_ivp
 
 import jaxfric as jf
@@ -756,15 +757,7 @@ def print_tables(path):
 
 # ====================================================================== main
 def machine_info():
-    model = "?"
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    model = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
+    model = cpu_model("?")
     mem = None
     try:
         with open("/proc/meminfo") as f:
