@@ -372,127 +372,216 @@ def _hermite_root(v0, v1, a0, a1, h, V0):
     return jnp.where(th > 0, th, 0.5)
 
 
-def _exact_step(osc, st: LaneState, t_target, dt, tab: ButcherTableau, max_iter: int):
-    """One iteration of every lane (exact switch). Returns the new state and the mask of lanes
-    whose clock moved."""
+def _step_length(st: LaneState, t_target, dt):
+    """Nominal step `min(dt, t_target - t)`, whether it is truncated, and the step of this
+    iteration (the trial step `h_ev` of a lane refining an event)."""
+    remaining = jnp.maximum(t_target - st.t, 0.0)
+    trunc = remaining <= dt
+    h_nom = jnp.where(trunc, remaining, dt)
+    h = jnp.where(st.ev, lax.stop_gradient(st.h_ev), h_nom)
+    return remaining, trunc, h_nom, h
+
+
+# what one exact-switch iteration does with a lane (the case code carried with the proposal)
+_C_FROZEN = 0  # inactive (at its target or failed): unchanged
+_C_SLIP = 1  # slip step accepted
+_C_EVENT = 2  # slip step crosses w = 0: rejected, start locating the crossing
+_C_REFINE = 3  # next Newton trial for the crossing
+_C_TO_STICK = 4  # crossing located, the mass sticks
+_C_REVERSE = 5  # crossing located, the slip direction reverses
+_C_STUCK = 6  # stick phase goes on to the end of the step
+_C_EXIT = 7  # stick phase ends inside the step
+_C_NONFINITE = 8  # the step gave a non-finite state: the lane fails, frozen
+
+
+class _Proposal(NamedTuple):
+    """The RK step of every lane (`xi1`, `v1`, `a1` at its end) and what the iteration will
+    do with it (`case`, a `_C_*` code)."""
+
+    xi1: Array
+    v1: Array
+    a1: Array
+    case: Array
+
+
+def _event_delta(V0, v1, a1):
+    """Newton correction of the step length from the end point onto w = 0 (and whether the
+    acceleration allows one)."""
+    a1_sg = lax.stop_gradient(a1)
+    a1_ok = a1_sg != 0
+    a1_safe = jnp.where(a1_ok, a1_sg, 1.0)
+    return jnp.where(a1_ok, (V0 - v1) / a1_safe, 0.0), a1_ok, a1_safe
+
+
+def _exact_propose(osc, st: LaneState, t_target, dt, tab: ButcherTableau, max_iter: int):
+    """The RK step of every lane in its slip direction (rejected full step, refinement trial,
+    or accepted step) and the case code of each lane for `_exact_accept`."""
     dtype = st.xi.dtype
     sg = lax.stop_gradient
     D, V0 = osc.D, osc.V0
     mu0 = osc.mu_static
-    finfo = jnp.finfo(dtype)
-    active = (st.result == RESULTS.success) & (st.t < t_target)
-
-    remaining = jnp.maximum(t_target - st.t, 0.0)
-    trunc = remaining <= dt
-    h_nom = jnp.where(trunc, remaining, dt)
-
+    _, _, h_nom, h = _step_length(st, t_target, dt)
     stick = st.mode == STICK
     s = jnp.where(st.mode == SLIP_BACKWARD, -1.0, 1.0).astype(dtype)
-
-    # ---- slip: one RK step (rejected full step, refinement trial, or accepted step)
-    h = jnp.where(st.ev, sg(st.h_ev), h_nom)
 
     def accel(x, u):
         return osc.acceleration(x, u, s)
 
     xi1, v1, a1 = _rk(accel, st.xi, st.v, st.a, h, tab)
+
     g0 = s * (V0 - st.v)
     g1 = s * (V0 - v1)
-
-    # normal (non-refining) slip lanes
     crossed = ((g1 < 0) | ((g1 == 0) & (g0 > 0))) & (h > 0)
-    normal_ok = ~stick & ~st.ev & ~crossed
-    new_event = ~stick & ~st.ev & crossed
-    theta = _hermite_root(sg(st.v), sg(v1), sg(st.a), sg(a1), sg(h), sg(V0))
-
-    # refining lanes
-    tol = 16 * finfo.eps * (jnp.abs(V0) + jnp.abs(sg(st.v)))
+    tol = 16 * jnp.finfo(dtype).eps * (jnp.abs(V0) + jnp.abs(sg(st.v)))
     resid = sg(V0 - v1)
-    a1_sg = sg(a1)
-    a1_ok = a1_sg != 0
-    a1_safe = jnp.where(a1_ok, a1_sg, 1.0)
     # (a lane starting on w = 0 must not accept the trivial root h = 0)
-    converged = st.ev & (h > 0) & ((jnp.abs(resid) <= tol) | (st.n_iter >= max_iter))
-    refine = st.ev & ~converged
-    # Newton on v(h) = V0 with dv/dh ~ a1, safeguarded by the bracket [lo, hi]
-    lo = jnp.where(refine & (sg(g1) > 0), sg(h), st.lo)
-    hi = jnp.where(refine & (sg(g1) <= 0), sg(h), st.hi)
-    h_newton = sg(h) + resid / a1_safe
-    bad = ~a1_ok | (h_newton <= lo) | (h_newton >= hi)
-    h_next = jnp.where(bad, 0.5 * (lo + hi), h_newton)
+    converged = (h > 0) & ((jnp.abs(resid) <= tol) | (st.n_iter >= max_iter))
+    delta, _, _ = _event_delta(V0, v1, a1)
+    sticks = jnp.abs(xi1 + sg(v1) * delta + 2.0 * D * V0) <= mu0
+    exits = (mu0 - 2.0 * D * V0 - st.xi) / V0 <= h_nom
+    slip_case = jnp.where(
+        st.ev,
+        jnp.where(converged, jnp.where(sticks, _C_TO_STICK, _C_REVERSE), _C_REFINE),
+        jnp.where(crossed, _C_EVENT, _C_SLIP),
+    )
+    case = jnp.where(stick, jnp.where(exits, _C_EXIT, _C_STUCK), slip_case)
+    # finiteness from the RK proposal and the event correction; stick lanes are analytic
+    finite = stick | (
+        jnp.isfinite(xi1) & jnp.isfinite(v1) & jnp.isfinite(a1) & jnp.isfinite(delta)
+    )
+    active = (st.result == RESULTS.success) & (st.t < t_target)
+    case = jnp.where(active, jnp.where(finite, case, _C_NONFINITE), _C_FROZEN)
+    return _Proposal(xi1, v1, a1, case.astype(jnp.int32))
+
+
+def _exact_step(osc, st: LaneState, t_target, dt, tab: ButcherTableau, max_iter: int):
+    """One iteration of every lane (exact switch). Returns the new state and the mask of lanes
+    whose clock moved."""
+    pr = _exact_propose(osc, st, t_target, dt, tab, max_iter)
+    return _exact_accept(osc, st, pr, t_target, dt)
+
+
+def _exact_accept(osc, st: LaneState, pr: _Proposal, t_target, dt):
+    """The event logic of one exact-switch iteration given the proposal
+    `pr = _exact_propose(osc, st, t_target, dt, tab, max_iter)`.
+
+    Split from the proposal for speed: XLA:CPU recomputes cheap elementwise producers inside
+    every consumer fusion (one per `LaneState` field). The solver loop therefore carries the
+    proposal and the lane's case code (computed once, at the end of the previous iteration),
+    and each field here is a select on the case of a few cheap values.
+    `_exact_step` = propose + accept."""
+    dtype = st.xi.dtype
+    sg = lax.stop_gradient
+    D, V0 = osc.D, osc.V0
+    mu0 = osc.mu_static
+    _, trunc, h_nom, h = _step_length(st, t_target, dt)
+    xi1, v1, a1, case = pr
+    vV0 = jnp.broadcast_to(V0, st.v.shape).astype(dtype)
+
+    def sel(default, *pairs):
+        out = default
+        for c, val in pairs:
+            out = jnp.where(case == c, val, out)
+        return out
 
     # accepted event: implicit-function-theorem correction (value ~ round-off, exact gradient)
-    delta = jnp.where(a1_ok, (V0 - v1) / a1_safe, 0.0)
+    delta, a1_ok, a1_safe = _event_delta(V0, v1, a1)
     t_ev = st.t + h + delta
     xi_ev = xi1 + sg(v1) * delta
-    r = xi_ev + 2.0 * D * V0
-    sticks = jnp.abs(r) <= mu0
-    mode_ev = jnp.where(sticks, STICK, -st.mode).astype(jnp.int32)
-    s_ev = jnp.where(mode_ev == SLIP_BACKWARD, -1.0, 1.0).astype(dtype)
-    a_ev = jnp.where(sticks, 0.0, -2.0 * D * V0 - xi_ev + s_ev * mu0).astype(dtype)
-
-    # ---- stick lanes: analytic
+    # reversal: friction mu(0) in the new direction -s
+    s_rev = jnp.where(st.mode == SLIP_BACKWARD, 1.0, -1.0).astype(dtype)
+    a_rev = -2.0 * D * V0 - xi_ev + s_rev * mu0
+    # stick lanes: analytic. Exit time t + max(h_exit, 0) in value (round-off may make h_exit
+    # slightly negative) with the derivative of h_exit always (consistent with xi_exit even
+    # for a lane starting at the exit state; jnp.maximum would split it at the tie)
     xi_exit = mu0 - 2.0 * D * V0
     h_exit = (xi_exit - st.xi) / V0
-    exits = h_exit <= h_nom
-    # value t + max(h_exit, 0) (round-off may make h_exit slightly negative), derivative
-    # always that of h_exit: consistent with xi_exit even for a lane starting at the exit
-    # state (jnp.maximum would split the derivative at the tie h_exit = 0)
     h_exit_pos = h_exit - sg(jnp.minimum(h_exit, 0.0))
-    t_stick = jnp.where(exits, st.t + h_exit_pos, st.t + h_nom)
-    xi_stick = jnp.where(exits, xi_exit + jnp.zeros_like(st.xi), st.xi + V0 * h_nom)
-    mode_stick = jnp.where(exits, SLIP_FORWARD, STICK).astype(jnp.int32)
-
-    # ---- combine
     t_norm = jnp.where(trunc, t_target, st.t + h)
-    t_new = jnp.where(
-        stick, t_stick, jnp.where(converged, t_ev, jnp.where(normal_ok, t_norm, st.t))
+
+    t_new = sel(
+        st.t,
+        (_C_SLIP, t_norm),
+        (_C_TO_STICK, t_ev),
+        (_C_REVERSE, t_ev),
+        (_C_STUCK, st.t + h_nom),
+        (_C_EXIT, st.t + h_exit_pos),
     )
+    frozen = (case == _C_FROZEN) | (case == _C_NONFINITE)
     # clamp round-off overshoot of event times and snap to the target
-    t_new = jnp.minimum(t_new, t_target)
-    vV0 = jnp.broadcast_to(V0, st.v.shape).astype(dtype)
-    xi_new = jnp.where(
-        stick, xi_stick, jnp.where(converged, xi_ev, jnp.where(normal_ok, xi1, st.xi))
+    t_new = jnp.where(frozen, st.t, jnp.minimum(t_new, t_target))
+    xi_new = sel(
+        st.xi,
+        (_C_SLIP, xi1),
+        (_C_TO_STICK, xi_ev),
+        (_C_REVERSE, xi_ev),
+        (_C_STUCK, st.xi + V0 * h_nom),
+        (_C_EXIT, xi_exit + jnp.zeros_like(st.xi)),
     )
-    v_new = jnp.where(stick | converged, vV0, jnp.where(normal_ok, v1, st.v))
-    a_new = jnp.where(stick, 0.0, jnp.where(converged, a_ev, jnp.where(normal_ok, a1, st.a)))
-    mode_new = jnp.where(stick, mode_stick, jnp.where(converged, mode_ev, st.mode))
-    ev_new = (st.ev & refine) | new_event
+    on_line = (case >= _C_TO_STICK) & (case <= _C_EXIT)
+    v_new = jnp.where(on_line, vV0, jnp.where(case == _C_SLIP, v1, st.v))
+    # (at the stick-exit state the forward-slip acceleration is exactly 0)
+    a_new = sel(
+        st.a,
+        (_C_SLIP, a1),
+        (_C_TO_STICK, 0.0),
+        (_C_REVERSE, a_rev),
+        (_C_STUCK, 0.0),
+        (_C_EXIT, 0.0),
+    )
+    mode_new = sel(
+        st.mode,
+        (_C_TO_STICK, STICK),
+        (_C_REVERSE, -st.mode),
+        (_C_STUCK, STICK),
+        (_C_EXIT, SLIP_FORWARD),
+    ).astype(jnp.int32)
+
+    # locating a crossing: Newton on v(h) = V0 with dv/dh ~ a1, safeguarded by [lo, hi]
+    refine = case == _C_REFINE
+    new_event = case == _C_EVENT
+    g1 = jnp.where(st.mode == SLIP_BACKWARD, v1 - V0, V0 - v1)
+    lo = jnp.where(refine & (sg(g1) > 0), sg(h), st.lo)
+    hi = jnp.where(refine & (sg(g1) <= 0), sg(h), st.hi)
+    h_newton = sg(h) + sg(V0 - v1) / a1_safe
+    bad = ~a1_ok | (h_newton <= lo) | (h_newton >= hi)
+    h_next = jnp.where(bad, 0.5 * (lo + hi), h_newton)
+    theta = _hermite_root(sg(st.v), sg(v1), sg(st.a), sg(a1), sg(h), sg(V0))
     h_ev_new = jnp.where(new_event, sg(theta * h), jnp.where(refine, h_next, st.h_ev))
+    ev_new = jnp.where(case == _C_FROZEN, st.ev, new_event | refine)
     lo_new = jnp.where(new_event, 0.0, lo)
     hi_new = jnp.where(new_event, sg(h), hi)
     n_iter_new = jnp.where(new_event, 0, jnp.where(refine, st.n_iter + 1, st.n_iter))
 
-    entered_stick = converged & sticks
+    entered_stick = case == _C_TO_STICK
     n_sticks = st.n_sticks + entered_stick.astype(jnp.int32)
-    first = jnp.where(entered_stick & jnp.isinf(st.first_stick_time), t_new, st.first_stick_time)
-    moved = stick | converged | normal_ok
+    first = jnp.where(
+        entered_stick & jnp.isinf(st.first_stick_time), t_new, st.first_stick_time
+    )
+    moved = (case == _C_SLIP) | on_line
     n_steps = st.n_steps + moved.astype(jnp.int32)
-
-    finite = jnp.isfinite(xi_new) & jnp.isfinite(v_new) & jnp.isfinite(a_new)
-    result = jnp.where(active & ~finite, RESULTS.nonfinite, st.result)
-    upd = active & finite
+    result = jnp.where(case == _C_NONFINITE, RESULTS.nonfinite, st.result)
 
     def pick(new, old):
-        return jnp.where(upd, new, old)
+        return jnp.where(frozen, old, new)
 
     new = LaneState(
-        t=pick(t_new, st.t),
-        xi=pick(xi_new, st.xi),
-        v=pick(v_new, st.v),
-        a=pick(a_new, st.a),
-        mode=pick(mode_new, st.mode),
+        t=t_new,
+        xi=xi_new,
+        v=v_new,
+        a=a_new.astype(dtype),
+        mode=mode_new,
         ev=pick(ev_new, st.ev),
-        h_ev=pick(h_ev_new, st.h_ev),
+        h_ev=h_ev_new,
         lo=pick(lo_new, st.lo),
         hi=pick(hi_new, st.hi),
-        n_iter=pick(n_iter_new, st.n_iter),
-        n_sticks=pick(n_sticks, st.n_sticks),
-        first_stick_time=pick(first, st.first_stick_time),
-        n_steps=pick(n_steps, st.n_steps),
+        n_iter=n_iter_new,
+        n_sticks=n_sticks,
+        first_stick_time=first,
+        n_steps=n_steps,
         result=result,
     )
-    return new, upd & moved
+    return new, moved
 
 
 def _smooth_step(osc, st: LaneState, t_target, dt, tab: ButcherTableau, eps):
@@ -702,25 +791,36 @@ def _solve_lanes(osc, xi0, v0, t0, t1, dt, ts, eps, config: _Config):
         return jnp.broadcast_to(t1, st.t.shape)
 
     def cond(carry):
-        st, k, _ = carry
+        st, k = carry[:2]
         pending = st.t < t1
         if config.save_ts:
             pending = pending | (k < n_save)
         return jnp.any(pending & (st.result == RESULTS.success))
 
     def body(carry):
-        st, k, saves = carry
+        st, k, saves, pr = carry
         tt = target(st, k)
         if config.switch == "exact":
-            st2, _ = _exact_step(osc, st, tt, dt, config.tab, config.max_event_iterations)
+            st2, _ = _exact_accept(osc, st, pr, tt, dt)
         else:
             st2, _ = _smooth_step(osc, st, tt, dt, config.tab, eps)
         if config.save_ts:
             saves, k = save(saves, st2, k, st2.result == RESULTS.success)
-        return st2, k, saves
+        if config.switch == "exact":
+            # the next iteration's RK proposal, carried (see _exact_accept)
+            pr = _exact_propose(
+                osc, st2, target(st2, k), dt, config.tab, config.max_event_iterations
+            )
+        return st2, k, saves, pr
 
-    init = (st, k, (xs, vs, ms))
-    st, k, saves = eqxi.while_loop(cond, body, init, max_steps=config.max_steps, kind=config.kind)
+    if config.switch == "exact":
+        pr0 = _exact_propose(osc, st, target(st, k), dt, config.tab, config.max_event_iterations)
+    else:
+        pr0 = None
+    init = (st, k, (xs, vs, ms), pr0)
+    st, k, saves, _ = eqxi.while_loop(
+        cond, body, init, max_steps=config.max_steps, kind=config.kind
+    )
     pending = st.t < t1
     if config.save_ts:
         pending = pending | (k < n_save)
