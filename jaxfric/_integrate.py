@@ -334,9 +334,11 @@ def init_lanes(
     )
 
 
-def _hermite_root(v0, v1, a0, a1, h, V0):
-    """A root theta in (0, 1] of the cubic Hermite interpolant of v(theta h) - V0, given that
-    it changes sign over the step (or starts at 0 and ends on the other side)."""
+def _hermite_root(v0, v1, a0, a1, h, V0, iters: int = 1):
+    """First guess theta in (0, 1] for the crossing of w = 0 inside a step: a root of the
+    cubic Hermite interpolant of v(theta h) - V0 (secant start, `iters` Newton steps kept in
+    [0, 1]). It only seeds the safeguarded Newton iteration on the RK step length itself, so
+    it is kept cheap: every lane evaluates it in every iteration."""
     m0 = h * a0
     m1 = h * a1
     # p(th) = c0 + c1 th + c2 th^2 + c3 th^3
@@ -344,31 +346,19 @@ def _hermite_root(v0, v1, a0, a1, h, V0):
     c1 = m0
     c2 = 3 * (v1 - v0) - 2 * m0 - m1
     c3 = 2 * (v0 - v1) + m0 + m1
+    # a step that starts on w = 0 (after a reversal) looks for the root of p(th) / th
     at_zero = c0 == 0
-    # if the step starts on w = 0, divide the root there out: q(th) = p(th) / th
-
-    def f(th):
-        q = c1 + th * (c2 + th * c3)
-        dq = c2 + 2 * th * c3
-        p = c0 + th * q
-        dp = q + th * dq
-        return jnp.where(at_zero, q, p), jnp.where(at_zero, dq, dp)
-
-    lo = jnp.zeros_like(v0)
-    hi = jnp.ones_like(v0)
-    f_lo, _ = f(lo)
-    f_hi, _ = f(hi)
-    den = f_lo - f_hi
-    th = jnp.where(den == 0, 0.5, f_lo / jnp.where(den == 0, 1.0, den))
-    th = jnp.clip(th, 0.0, 1.0)
-    for _ in range(5):
-        val, der = f(th)
-        same_as_lo = jnp.sign(val) == jnp.sign(f_lo)
-        lo = jnp.where(same_as_lo, th, lo)
-        hi = jnp.where(same_as_lo, hi, th)
-        step = th - val / jnp.where(der == 0, 1.0, der)
-        ok = (der != 0) & (step > lo) & (step < hi)
-        th = jnp.where(ok, step, 0.5 * (lo + hi))
+    e0 = jnp.where(at_zero, c1, c0)
+    e1 = jnp.where(at_zero, c2, c1)
+    e2 = jnp.where(at_zero, c3, c2)
+    e3 = jnp.where(at_zero, 0.0, c3)
+    f_hi = e0 + e1 + e2 + e3
+    den = e0 - f_hi
+    th = jnp.clip(e0 / jnp.where(den == 0, 1.0, den), 0.0, 1.0)
+    for _ in range(iters):
+        val = e0 + th * (e1 + th * (e2 + th * e3))
+        der = e1 + th * (2.0 * e2 + th * (3.0 * e3))
+        th = jnp.clip(th - val / jnp.where(der == 0, 1.0, der), 0.0, 1.0)
     return jnp.where(th > 0, th, 0.5)
 
 
@@ -392,16 +382,18 @@ _C_REVERSE = 5  # crossing located, the slip direction reverses
 _C_STUCK = 6  # stick phase goes on to the end of the step
 _C_EXIT = 7  # stick phase ends inside the step
 _C_NONFINITE = 8  # the step gave a non-finite state: the lane fails, frozen
+_C_SLIP_END = 9  # slip step accepted, it ends at the target time
 
 
 class _Proposal(NamedTuple):
-    """The RK step of every lane (`xi1`, `v1`, `a1` at its end) and what the iteration will
-    do with it (`case`, a `_C_*` code)."""
+    """The RK step of every lane (length `h`; `xi1`, `v1`, `a1` at its end) and what the
+    iteration will do with it (`case`, a `_C_*` code)."""
 
     xi1: Array
     v1: Array
     a1: Array
     case: Array
+    h: Array
 
 
 def _event_delta(V0, v1, a1):
@@ -420,7 +412,7 @@ def _exact_propose(osc, st: LaneState, t_target, dt, tab: ButcherTableau, max_it
     sg = lax.stop_gradient
     D, V0 = osc.D, osc.V0
     mu0 = osc.mu_static
-    _, _, h_nom, h = _step_length(st, t_target, dt)
+    _, trunc, h_nom, h = _step_length(st, t_target, dt)
     stick = st.mode == STICK
     s = jnp.where(st.mode == SLIP_BACKWARD, -1.0, 1.0).astype(dtype)
 
@@ -442,7 +434,7 @@ def _exact_propose(osc, st: LaneState, t_target, dt, tab: ButcherTableau, max_it
     slip_case = jnp.where(
         st.ev,
         jnp.where(converged, jnp.where(sticks, _C_TO_STICK, _C_REVERSE), _C_REFINE),
-        jnp.where(crossed, _C_EVENT, _C_SLIP),
+        jnp.where(crossed, _C_EVENT, jnp.where(trunc, _C_SLIP_END, _C_SLIP)),
     )
     case = jnp.where(stick, jnp.where(exits, _C_EXIT, _C_STUCK), slip_case)
     # finiteness from the RK proposal and the event correction; stick lanes are analytic
@@ -451,7 +443,7 @@ def _exact_propose(osc, st: LaneState, t_target, dt, tab: ButcherTableau, max_it
     )
     active = (st.result == RESULTS.success) & (st.t < t_target)
     case = jnp.where(active, jnp.where(finite, case, _C_NONFINITE), _C_FROZEN)
-    return _Proposal(xi1, v1, a1, case.astype(jnp.int32))
+    return _Proposal(xi1, v1, a1, case.astype(jnp.int32), h)
 
 
 def _exact_step(osc, st: LaneState, t_target, dt, tab: ButcherTableau, max_iter: int):
@@ -474,8 +466,8 @@ def _exact_accept(osc, st: LaneState, pr: _Proposal, t_target, dt):
     sg = lax.stop_gradient
     D, V0 = osc.D, osc.V0
     mu0 = osc.mu_static
-    _, trunc, h_nom, h = _step_length(st, t_target, dt)
-    xi1, v1, a1, case = pr
+    # (no lane refining an event sticks, so for stick lanes h is the nominal step)
+    xi1, v1, a1, case, h = pr
     vV0 = jnp.broadcast_to(V0, st.v.shape).astype(dtype)
 
     def sel(default, *pairs):
@@ -497,14 +489,13 @@ def _exact_accept(osc, st: LaneState, pr: _Proposal, t_target, dt):
     xi_exit = mu0 - 2.0 * D * V0
     h_exit = (xi_exit - st.xi) / V0
     h_exit_pos = h_exit - sg(jnp.minimum(h_exit, 0.0))
-    t_norm = jnp.where(trunc, t_target, st.t + h)
-
     t_new = sel(
         st.t,
-        (_C_SLIP, t_norm),
+        (_C_SLIP, st.t + h),
+        (_C_SLIP_END, t_target),
         (_C_TO_STICK, t_ev),
         (_C_REVERSE, t_ev),
-        (_C_STUCK, st.t + h_nom),
+        (_C_STUCK, st.t + h),
         (_C_EXIT, st.t + h_exit_pos),
     )
     frozen = (case == _C_FROZEN) | (case == _C_NONFINITE)
@@ -513,17 +504,20 @@ def _exact_accept(osc, st: LaneState, pr: _Proposal, t_target, dt):
     xi_new = sel(
         st.xi,
         (_C_SLIP, xi1),
+        (_C_SLIP_END, xi1),
         (_C_TO_STICK, xi_ev),
         (_C_REVERSE, xi_ev),
-        (_C_STUCK, st.xi + V0 * h_nom),
+        (_C_STUCK, st.xi + V0 * h),
         (_C_EXIT, xi_exit + jnp.zeros_like(st.xi)),
     )
     on_line = (case >= _C_TO_STICK) & (case <= _C_EXIT)
-    v_new = jnp.where(on_line, vV0, jnp.where(case == _C_SLIP, v1, st.v))
+    slip_ok = (case == _C_SLIP) | (case == _C_SLIP_END)
+    v_new = jnp.where(on_line, vV0, jnp.where(slip_ok, v1, st.v))
     # (at the stick-exit state the forward-slip acceleration is exactly 0)
     a_new = sel(
         st.a,
         (_C_SLIP, a1),
+        (_C_SLIP_END, a1),
         (_C_TO_STICK, 0.0),
         (_C_REVERSE, a_rev),
         (_C_STUCK, 0.0),
@@ -558,7 +552,7 @@ def _exact_accept(osc, st: LaneState, pr: _Proposal, t_target, dt):
     first = jnp.where(
         entered_stick & jnp.isinf(st.first_stick_time), t_new, st.first_stick_time
     )
-    moved = (case == _C_SLIP) | on_line
+    moved = slip_ok | on_line
     n_steps = st.n_steps + moved.astype(jnp.int32)
     result = jnp.where(case == _C_NONFINITE, RESULTS.nonfinite, st.result)
 
@@ -644,7 +638,7 @@ def lane_step(
     switch: str = "exact",
     eps: ArrayLike = 1e-4,
     solver: str | ButcherTableau = "rk4",
-    max_event_iterations: int = 8,
+    max_event_iterations: int = 16,
 ) -> tuple[LaneState, Array]:
     r"""Advance every lane of a [`jaxfric.LaneState`][] by one iteration towards `t_stop`.
 
@@ -891,7 +885,7 @@ def simulate(
     max_steps: int | None = None,
     kind: str = "checkpointed",
     devices: int | None = None,
-    max_event_iterations: int = 8,
+    max_event_iterations: int = 16,
     throw: bool = False,
 ) -> Solution:
     r"""Integrate the mass-on-a-belt oscillator for a batch of initial states.
