@@ -334,7 +334,7 @@ def init_lanes(
     )
 
 
-def _hermite_root(v0, v1, a0, a1, h, V0, iters: int = 1):
+def _hermite_root(v0, v1, a0, a1, h, V0, iters: int = 0):
     """First guess theta in (0, 1] for the crossing of w = 0 inside a step: a root of the
     cubic Hermite interpolant of v(theta h) - V0 (secant start, `iters` Newton steps kept in
     [0, 1]). It only seeds the safeguarded Newton iteration on the RK step length itself, so
@@ -430,7 +430,7 @@ def _exact_propose(osc, st: LaneState, t_target, dt, tab: ButcherTableau, max_it
     converged = (h > 0) & ((jnp.abs(resid) <= tol) | (st.n_iter >= max_iter))
     delta, _, _ = _event_delta(V0, v1, a1)
     sticks = jnp.abs(xi1 + sg(v1) * delta + 2.0 * D * V0) <= mu0
-    exits = (mu0 - 2.0 * D * V0 - st.xi) / V0 <= h_nom
+    exits = mu0 - 2.0 * D * V0 - st.xi <= V0 * h_nom  # (V0 > 0)
     slip_case = jnp.where(
         st.ev,
         jnp.where(converged, jnp.where(sticks, _C_TO_STICK, _C_REVERSE), _C_REFINE),
