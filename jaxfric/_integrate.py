@@ -362,11 +362,17 @@ def _hermite_root(v0, v1, a0, a1, h, V0, iters: int = 0):
     return jnp.where(th > 0, th, 0.5)
 
 
+def _clock_slack(t_target):
+    # a step that would end within clock round-off before the target is stretched onto it
+    # (instead of being followed by a step of ~1e-16 to the target)
+    return 16 * jnp.finfo(t_target.dtype).eps * jnp.abs(lax.stop_gradient(t_target))
+
+
 def _step_length(st: LaneState, t_target, dt):
     """Nominal step `min(dt, t_target - t)`, whether it is truncated, and the step of this
     iteration (the trial step `h_ev` of a lane refining an event)."""
     remaining = jnp.maximum(t_target - st.t, 0.0)
-    trunc = remaining <= dt
+    trunc = remaining <= dt + _clock_slack(t_target)
     h_nom = jnp.where(trunc, remaining, dt)
     h = jnp.where(st.ev, lax.stop_gradient(st.h_ev), h_nom)
     return remaining, trunc, h_nom, h
@@ -582,7 +588,7 @@ def _smooth_step(osc, st: LaneState, t_target, dt, tab: ButcherTableau, eps):
     dtype = st.xi.dtype
     active = (st.result == RESULTS.success) & (st.t < t_target)
     remaining = jnp.maximum(t_target - st.t, 0.0)
-    trunc = remaining <= dt
+    trunc = remaining <= dt + _clock_slack(t_target)
     h = jnp.where(trunc, remaining, dt)
     accel = _smooth_accel(osc, eps)
     xi1, v1, a1 = _rk(accel, st.xi, st.v, st.a, h, tab)

@@ -419,7 +419,11 @@ def test_float32_preserved():
     assert s32.ts.dtype == jnp.float32 and s32.first_stick_time.dtype == jnp.float32
     assert np.all(np.asarray(s32.result) == 0)
     np.testing.assert_array_equal(np.asarray(s32.n_sticks), np.asarray(s64.n_sticks))
-    np.testing.assert_allclose(np.asarray(s32.ys), np.asarray(s64.ys), atol=2e-4)
+    # float32 round-off is dominated by the lane clock: each t <- t + h rounds by up to
+    # eps32 |t| / 2, a phase error of at most sum_k eps32 t_k / 2 ~ 1.2e-3 over 2000 steps to
+    # t = 20, times |y'| <~ 1 here (typically far less: the errors partly cancel)
+    np.testing.assert_allclose(np.asarray(s32.ys), np.asarray(s64.ys), atol=1.2e-3)
+    assert np.max(np.abs(np.asarray(s32.ys, np.float64) - np.asarray(s64.ys))) > 0  # (really f32)
 
 
 # ---------------------------------------------------------------------- kernels
