@@ -244,7 +244,9 @@ class LaneState(eqx.Module):
     `mode` (int32: [`jaxfric.SLIP_FORWARD`][], [`jaxfric.STICK`][], [`jaxfric.SLIP_BACKWARD`][]),
     the event-refinement bookkeeping `ev` (refining an event), `h_ev` (trial step), `lo`, `hi`
     (bracket of the event step length), `n_iter`; the statistics `n_sticks`, `first_stick_time`,
-    `n_steps` (accepted steps); and `result` (a [`jaxfric.RESULTS`][] code).
+    `n_steps` (accepted steps); `result` (a [`jaxfric.RESULTS`][] code); and `t_c`, the
+    compensation of the lane clock (Kahan summation: the time is `t - t_c` to working
+    precision, so float32 clocks do not drift over many steps).
     """
 
     t: Array
@@ -261,6 +263,7 @@ class LaneState(eqx.Module):
     first_stick_time: Array
     n_steps: Array
     result: Array
+    t_c: Array
 
 
 def _cast_osc(osc: BeltOscillator, dtype) -> BeltOscillator:
@@ -331,6 +334,7 @@ def init_lanes(
         first_stick_time=jnp.where(sticking, t, jnp.inf).astype(dtype),
         n_steps=izeros,
         result=izeros,
+        t_c=zeros,
     )
 
 
@@ -362,6 +366,23 @@ def _hermite_root(v0, v1, a0, a1, h, V0, iters: int = 0):
     return jnp.where(th > 0, th, 0.5)
 
 
+def _compensated_clock(dtype) -> bool:
+    # float32 (and narrower) clocks drift by ~eps |t| / 2 per step, which dominated the float32
+    # error (2e-4 at t = 20 with dt = 0.01); float64 drift is far below the method's error
+    return jnp.finfo(dtype).bits <= 32
+
+
+def _clock_tick(t, c, dt):
+    """Clock update `t + dt` and its new compensation `c` (the time is `t - c`): Kahan
+    summation for float32 and narrower, plain addition (`c` stays 0) for float64. The
+    compensation is pure round-off (derivative zero), so it is not differentiated."""
+    if not _compensated_clock(t.dtype):
+        return t + dt, c
+    y = dt - c
+    s = t + y
+    return s, lax.stop_gradient((s - t) - y)
+
+
 def _clock_slack(t_target):
     # a step that would end within clock round-off before the target is stretched onto it
     # (instead of being followed by a step of ~1e-16 to the target)
@@ -371,7 +392,8 @@ def _clock_slack(t_target):
 def _step_length(st: LaneState, t_target, dt):
     """Nominal step `min(dt, t_target - t)`, whether it is truncated, and the step of this
     iteration (the trial step `h_ev` of a lane refining an event)."""
-    remaining = jnp.maximum(t_target - st.t, 0.0)
+    rem = t_target - st.t
+    remaining = jnp.maximum(rem + st.t_c if _compensated_clock(rem.dtype) else rem, 0.0)
     trunc = remaining <= dt + _clock_slack(t_target)
     h_nom = jnp.where(trunc, remaining, dt)
     h = jnp.where(st.ev, lax.stop_gradient(st.h_ev), h_nom)
@@ -484,7 +506,6 @@ def _exact_accept(osc, st: LaneState, pr: _Proposal, t_target, dt):
 
     # accepted event: implicit-function-theorem correction (value ~ round-off, exact gradient)
     delta, a1_ok, a1_safe = _event_delta(V0, v1, a1)
-    t_ev = st.t + h + delta
     xi_ev = xi1 + sg(v1) * delta
     # reversal: friction mu(0) in the new direction -s
     s_rev = jnp.where(st.mode == SLIP_BACKWARD, 1.0, -1.0).astype(dtype)
@@ -495,18 +516,23 @@ def _exact_accept(osc, st: LaneState, pr: _Proposal, t_target, dt):
     xi_exit = mu0 - 2.0 * D * V0
     h_exit = (xi_exit - st.xi) / V0
     h_exit_pos = h_exit - sg(jnp.minimum(h_exit, 0.0))
-    t_new = sel(
-        st.t,
-        (_C_SLIP, st.t + h),
-        (_C_SLIP_END, t_target),
-        (_C_TO_STICK, t_ev),
-        (_C_REVERSE, t_ev),
-        (_C_STUCK, st.t + h),
-        (_C_EXIT, st.t + h_exit_pos),
+    # the clock advances by the step (to the event: h + delta), compensated (Kahan)
+    dt_step = sel(
+        jnp.zeros_like(h),
+        (_C_SLIP, h),
+        (_C_TO_STICK, h + delta),
+        (_C_REVERSE, h + delta),
+        (_C_STUCK, h),
+        (_C_EXIT, h_exit_pos),
     )
+    t_new, t_c_new = _clock_tick(st.t, st.t_c, dt_step)
     frozen = (case == _C_FROZEN) | (case == _C_NONFINITE)
-    # clamp round-off overshoot of event times and snap to the target
-    t_new = jnp.where(frozen, st.t, jnp.minimum(t_new, t_target))
+    keep_clock = frozen | (case == _C_EVENT) | (case == _C_REFINE)
+    # snap to the target at the end of the span; clamp round-off overshoot of event times
+    at_end = (case == _C_SLIP_END) | (t_new >= t_target)
+    t_new = jnp.where(keep_clock, st.t, jnp.where(at_end, t_target, t_new))
+    if _compensated_clock(dtype):
+        t_c_new = jnp.where(keep_clock, st.t_c, jnp.where(at_end, 0.0, t_c_new))
     xi_new = sel(
         st.xi,
         (_C_SLIP, xi1),
@@ -580,6 +606,7 @@ def _exact_accept(osc, st: LaneState, pr: _Proposal, t_target, dt):
         first_stick_time=first,
         n_steps=n_steps,
         result=result,
+        t_c=t_c_new.astype(dtype),
     )
     return new, moved
 
@@ -587,12 +614,15 @@ def _exact_accept(osc, st: LaneState, pr: _Proposal, t_target, dt):
 def _smooth_step(osc, st: LaneState, t_target, dt, tab: ButcherTableau, eps):
     dtype = st.xi.dtype
     active = (st.result == RESULTS.success) & (st.t < t_target)
-    remaining = jnp.maximum(t_target - st.t, 0.0)
+    rem = t_target - st.t
+    remaining = jnp.maximum(rem + st.t_c if _compensated_clock(dtype) else rem, 0.0)
     trunc = remaining <= dt + _clock_slack(t_target)
     h = jnp.where(trunc, remaining, dt)
     accel = _smooth_accel(osc, eps)
     xi1, v1, a1 = _rk(accel, st.xi, st.v, st.a, h, tab)
-    t_new = jnp.where(trunc, t_target, st.t + h)
+    t_sum, c_sum = _clock_tick(st.t, st.t_c, h)
+    t_new = jnp.where(trunc, t_target, t_sum)
+    t_c_new = jnp.where(trunc, 0.0, c_sum).astype(dtype) if _compensated_clock(dtype) else st.t_c
     w = osc.V0 - v1
     in_band = jnp.abs(w) < eps
     mode_new = jnp.where(in_band, STICK, jnp.where(w > 0, SLIP_FORWARD, SLIP_BACKWARD))
@@ -610,6 +640,7 @@ def _smooth_step(osc, st: LaneState, t_target, dt, tab: ButcherTableau, eps):
     new = eqx.tree_at(
         lambda s: (
             s.t,
+            s.t_c,
             s.xi,
             s.v,
             s.a,
@@ -622,6 +653,7 @@ def _smooth_step(osc, st: LaneState, t_target, dt, tab: ButcherTableau, eps):
         st,
         (
             pick(t_new, st.t),
+            pick(t_c_new, st.t_c),
             pick(xi1, st.xi),
             pick(v1, st.v),
             pick(a1.astype(dtype), st.a),
