@@ -52,6 +52,7 @@ from ._friction import (
     Stribeck,
     Tabulated,
 )
+from ._oscillator import check_state
 
 
 __all__ = [
@@ -1255,6 +1256,76 @@ class TrajectoryFit(eqx.Module):
         return "\n".join(lines)
 
 
+def _trajectory_solve(
+    osc0,
+    u0,
+    ts,
+    data,
+    vdata,
+    y0,
+    lam,
+    kinds,
+    lo,
+    hi,
+    scale,
+    ref,
+    eps,
+    *,
+    params,
+    t1,
+    dt,
+    switch,
+    solver,
+    rtol,
+    atol,
+    max_steps,
+):
+    """The compiled part of `fit_trajectory` (jitted as `_trajectory_kernel`): Levenberg-Marquardt
+    in the unconstrained parameters, then the residuals and the forward-mode Jacobian at the
+    optimum.
+
+    Module level, so that repeated fits share one compilation: everything that varies from fit
+    to fit (the oscillator's values, the data, `y0`, the weight, the reparameterisation arrays,
+    `eps`) is a traced array; only the structure is static (the parameter names, `switch`,
+    `solver`, whether velocities are observed, the optimiser settings, and `t1` / `dt`, which
+    `jaxfric.simulate` needs as concrete values to size its loop).
+    """
+    import jaxfric as jf
+
+    saveat = jf.SaveAt(ts=ts)
+
+    def resid_theta(theta):
+        o = osc0.replace(**{k: theta[i] for i, k in enumerate(params)})
+        sol = jf.simulate(
+            o, y0, t1, dt=dt, switch=switch, eps=eps, solver=solver, saveat=saveat, kind="lax"
+        )
+        ys = sol.ys
+        r = ys[..., 0] - data
+        if vdata is not None:
+            r = jnp.concatenate([r, lam * (ys[..., 1] - vdata)])
+        return r
+
+    def natural(u):
+        return _to_natural(u, kinds, lo, hi, scale, ref)
+
+    sol = optx.least_squares(
+        lambda u, _: resid_theta(natural(u)),
+        optx.LevenbergMarquardt(rtol=rtol, atol=atol),
+        u0,
+        None,
+        throw=False,
+        max_steps=max_steps,
+        options={"jac": "fwd"},
+    )
+    theta = natural(sol.value)
+    r = resid_theta(theta)
+    J = jax.jacfwd(resid_theta)(theta)
+    return theta, r, J, sol.result._value, sol.stats["num_steps"]
+
+
+_trajectory_kernel = eqx.filter_jit(_trajectory_solve)
+
+
 def fit_trajectory(
     osc0,
     ts: ArrayLike,
@@ -1363,53 +1434,37 @@ def fit_trajectory(
     p = len(params)
     if n_obs <= p:
         raise ValueError(f"need more observations ({n_obs}) than parameters ({p})")
-    t1 = float(ts[-1])
-    ts_j = jnp.asarray(ts, dtype)
-    data = jnp.asarray(xi, dtype)
-    vdata = None if v is None else jnp.asarray(v, dtype)
-    y0_j = jnp.asarray(y0, dtype)
-    lam = jnp.asarray(velocity_weight, dtype)
-    saveat = jf.SaveAt(ts=ts_j)
-
-    def model(theta):
-        o = osc0.replace(**{k: theta[i] for i, k in enumerate(params)})
-        sol = jf.simulate(
-            o, y0_j, t1, dt=dt, switch=switch, eps=eps, solver=solver, saveat=saveat, kind="lax"
-        )
-        return sol.ys
-
-    def resid_theta(theta):
-        ys = model(theta)
-        r = ys[..., 0] - data
-        if vdata is not None:
-            r = jnp.concatenate([r, lam * (ys[..., 1] - vdata)])
-        return r
-
-    def natural(u):
-        return _to_natural(u, kinds, lo, hi, scale, ref)
-
+    if switch == "smooth" and not float(np.asarray(eps)) > 0:
+        raise ValueError(f"eps must be > 0 for the smoothed switch, got {float(np.asarray(eps)):g}")
+    # the kernel gets y0 as a traced argument, so simulate cannot check its values there
+    check_state(y0, "y0")
     if rtol is None:
         rtol = 1e-6
     if atol is None:
         atol = 1e-8
-
-    @jax.jit
-    def run(u0):
-        sol = optx.least_squares(
-            lambda u, _: resid_theta(natural(u)),
-            optx.LevenbergMarquardt(rtol=rtol, atol=atol),
-            u0,
-            None,
-            throw=False,
-            max_steps=max_steps,
-            options={"jac": "fwd"},
-        )
-        theta = natural(sol.value)
-        r = resid_theta(theta)
-        J = jax.jacfwd(resid_theta)(theta)
-        return theta, r, J, sol.result._value, sol.stats["num_steps"]
-
-    theta, r, J, code, steps = run(u0)
+    theta, r, J, code, steps = _trajectory_kernel(
+        osc0,
+        u0,
+        jnp.asarray(ts, dtype),
+        jnp.asarray(xi, dtype),
+        None if v is None else jnp.asarray(v, dtype),
+        jnp.asarray(y0, dtype),
+        jnp.asarray(velocity_weight, dtype),
+        jnp.asarray([_KINDS.index(k) for k in kinds], jnp.int32),
+        lo,
+        hi,
+        scale,
+        ref,
+        jnp.asarray(eps, dtype),
+        params=params,
+        t1=float(ts[-1]),
+        dt=float(np.asarray(dt)),
+        switch=switch,
+        solver=solver,
+        rtol=float(rtol),
+        atol=float(atol),
+        max_steps=int(max_steps),
+    )
     dof = jnp.asarray(n_obs - p, dtype)
     rss = jnp.sum(r**2)
     s2 = rss / dof

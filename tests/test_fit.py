@@ -531,6 +531,32 @@ def test_trajectory_fit_exact_switch_stick_slip_recording():
     assert np.all((ci[:, 0] <= truth) & (truth <= ci[:, 1])), (fit.values, ci)
 
 
+@pytest.mark.slow  # ~13 s: one compilation of the fit kernel
+def test_trajectory_fit_second_fit_does_not_recompile(monkeypatch):
+    # the optimiser + simulator kernel is traced once for fits that differ only in values:
+    # the data, y0, the starting oscillator, the bounds (free vs interval) and eps
+    import equinox as eqx
+
+    import jaxfric._fit as fitmod
+
+    counted = eqx.debug.assert_max_traces(fitmod._trajectory_solve, max_traces=1)
+    monkeypatch.setattr(fitmod, "_trajectory_kernel", eqx.filter_jit(counted))
+    osc = jf.BeltOscillator.paper_example(D=0.03)
+    ts = np.linspace(0.2, 2.0, 10)
+    x_s = float(osc.steady_state())
+    kw = dict(switch="smooth", dt=0.02, max_steps=2, params=("mu_inf",), warn=False)
+    fits = []
+    for amp, start, bounds, eps in ((0.3, 0.23, None, 1e-3), (0.2, 0.27, {"mu_inf": (0, 1)}, 2e-3)):
+        # slip oscillation about the steady state, near the linearised solution (the fit
+        # quality does not matter here, only the tracing)
+        xi = x_s + amp * np.cos(ts) * np.exp(-0.03 * ts)
+        osc0 = osc.replace(mu_inf=start)
+        fits.append(jf.fit_trajectory(osc0, ts, xi, y0=[xi[0], 0.0], bounds=bounds, eps=eps, **kw))
+    assert eqx.debug.get_num_traces(counted) == 1
+    v0, v1 = (np.asarray(f.values) for f in fits)
+    assert np.all(np.isfinite(v0)) and np.all(np.isfinite(v1)) and not np.allclose(v0, v1)
+
+
 def test_trajectory_fit_bad_input():
     osc = jf.BeltOscillator.paper_example(D=0.03)
     with pytest.raises(ValueError, match="params: unknown"):
