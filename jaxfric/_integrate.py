@@ -308,6 +308,7 @@ def init_lanes(
     xi = jnp.asarray(xi)
     v = jnp.asarray(v, dtype=xi.dtype)
     dtype = xi.dtype
+    osc = _cast_osc(osc, dtype)
     t = jnp.broadcast_to(jnp.asarray(t0, dtype=dtype), xi.shape)
     mode = _initial_mode(osc, xi, v, switch, eps)
     if switch == "smooth":
@@ -688,7 +689,7 @@ def lane_step(
 
     **Arguments:**
 
-    - `osc`: the oscillator (its array dtype should match the lanes').
+    - `osc`: the oscillator (its floating-point arrays are cast to the lanes' dtype).
     - `state`: from [`jaxfric.init_lanes`][] or a previous `lane_step`.
     - `t_stop`: per-lane (or scalar) time to advance towards.
     - `dt`, `switch`, `eps`, `solver`: as [`jaxfric.simulate`][].
@@ -697,6 +698,7 @@ def lane_step(
     **Returns:** `(new_state, moved)`, `moved` marking the lanes whose clock advanced.
     """
     tab = _get_solver(solver)
+    osc = _cast_osc(osc, state.t.dtype)  # (a float64 oscillator must not promote float32 lanes)
     t_stop = jnp.broadcast_to(jnp.asarray(t_stop, state.t.dtype), state.t.shape)
     dt = jnp.asarray(dt, state.t.dtype)
     if switch == "exact":

@@ -419,11 +419,34 @@ def test_float32_preserved():
     assert s32.ts.dtype == jnp.float32 and s32.first_stick_time.dtype == jnp.float32
     assert np.all(np.asarray(s32.result) == 0)
     np.testing.assert_array_equal(np.asarray(s32.n_sticks), np.asarray(s64.n_sticks))
-    # float32 round-off is dominated by the lane clock: each t <- t + h rounds by up to
-    # eps32 |t| / 2, a phase error of at most sum_k eps32 t_k / 2 ~ 1.2e-3 over 2000 steps to
-    # t = 20, times |y'| <~ 1 here (typically far less: the errors partly cancel)
-    np.testing.assert_allclose(np.asarray(s32.ys), np.asarray(s64.ys), atol=1.2e-3)
-    assert np.max(np.abs(np.asarray(s32.ys, np.float64) - np.asarray(s64.ys))) > 0  # (really f32)
+    # with the compensated float32 clock what is left is the round-off of the state updates,
+    # ~ sqrt(n_steps) eps32 |y| ~ 5e-6 over 2000 steps (2e-5 allows a factor 4). An
+    # uncompensated float32 clock drifts by up to eps32 |t| / 2 per step and gave 2.0e-4 here.
+    diff = np.max(np.abs(np.asarray(s32.ys, np.float64) - np.asarray(s64.ys)))
+    assert 0 < diff < 2e-5  # (> 0: really computed in float32)
+
+
+def test_float32_clock_is_compensated():
+    # 3000 slip steps of dt = fl32(0.01) from near the (stable) steady state: no events. The
+    # lane time t - t_c must equal the exact sum of the float32 steps to a few ulp of t; a plain
+    # float32 running sum is off by ~1e-4 here.
+    osc = jf.BeltOscillator(D=0.1, V0=0.5, law=jf.ExponentialDecay(0.25, 0.15, 2.0))
+    xs = float(osc.steady_state())
+    st = jf.init_lanes(
+        osc, jnp.asarray([xs + 0.01], jnp.float32), jnp.asarray([0.0], jnp.float32)
+    )
+    dt = jnp.float32(0.01)
+    step = jax.jit(lambda s: jf.lane_step(osc, s, jnp.float32(1e3), dt=dt)[0])
+    st = jax.lax.fori_loop(0, 3000, lambda i, s: step(s), st)
+    assert int(st.n_steps[0]) == 3000 and int(st.n_sticks[0]) == 0
+    exact = 3000 * float(np.float32(0.01))  # (float64 product of the float32 step)
+    t = float(st.t[0]) - float(st.t_c[0])
+    ulp = float(np.spacing(np.float32(exact)))
+    assert abs(t - exact) <= 2 * ulp
+    naive = np.float32(0.0)
+    for _ in range(3000):
+        naive = np.float32(naive + np.float32(0.01))
+    assert abs(float(naive) - exact) > 20 * ulp  # (the test would catch a plain clock)
 
 
 # ---------------------------------------------------------------------- kernels
