@@ -405,7 +405,8 @@ def _step_length(st: LaneState, t_target, dt):
 _C_FROZEN = 0  # inactive (at its target or failed): unchanged
 _C_SLIP = 1  # slip step accepted
 _C_EVENT = 2  # slip step crosses w = 0: rejected, start locating the crossing
-_C_REFINE = 3  # next Newton trial for the crossing
+_C_REFINE = 3  # next Newton trial for the crossing (this trial ended before it)
+_C_REFINE_PAST = 10  # next Newton trial for the crossing (this trial ended past it)
 _C_TO_STICK = 4  # crossing located, the mass sticks
 _C_REVERSE = 5  # crossing located, the slip direction reverses
 _C_STUCK = 6  # stick phase goes on to the end of the step
@@ -462,7 +463,11 @@ def _exact_propose(osc, st: LaneState, t_target, dt, tab: ButcherTableau, max_it
     exits = mu0 - 2.0 * D * V0 - st.xi <= V0 * h_nom  # (V0 > 0)
     slip_case = jnp.where(
         st.ev,
-        jnp.where(converged, jnp.where(sticks, _C_TO_STICK, _C_REVERSE), _C_REFINE),
+        jnp.where(
+            converged,
+            jnp.where(sticks, _C_TO_STICK, _C_REVERSE),
+            jnp.where(g1 > 0, _C_REFINE, _C_REFINE_PAST),
+        ),
         jnp.where(crossed, _C_EVENT, jnp.where(trunc, _C_SLIP_END, _C_SLIP)),
     )
     case = jnp.where(stick, jnp.where(exits, _C_EXIT, _C_STUCK), slip_case)
@@ -528,7 +533,8 @@ def _exact_accept(osc, st: LaneState, pr: _Proposal, t_target, dt):
     )
     t_new, t_c_new = _clock_tick(st.t, st.t_c, dt_step)
     frozen = (case == _C_FROZEN) | (case == _C_NONFINITE)
-    keep_clock = frozen | (case == _C_EVENT) | (case == _C_REFINE)
+    refine = (case == _C_REFINE) | (case == _C_REFINE_PAST)
+    keep_clock = frozen | (case == _C_EVENT) | refine
     # snap to the target at the end of the span; clamp round-off overshoot of event times
     at_end = (case == _C_SLIP_END) | (t_new >= t_target)
     t_new = jnp.where(keep_clock, st.t, jnp.where(at_end, t_target, t_new))
@@ -565,12 +571,10 @@ def _exact_accept(osc, st: LaneState, pr: _Proposal, t_target, dt):
     ).astype(jnp.int32)
 
     # locating a crossing: Newton on v(h) = V0 with dv/dh ~ a1, safeguarded by [lo, hi]
-    refine = case == _C_REFINE
     new_event = case == _C_EVENT
-    g1 = jnp.where(st.mode == SLIP_BACKWARD, v1 - V0, V0 - v1)
-    lo = jnp.where(refine & (sg(g1) > 0), sg(h), st.lo)
-    hi = jnp.where(refine & (sg(g1) <= 0), sg(h), st.hi)
-    h_newton = sg(h) + sg(V0 - v1) / a1_safe
+    lo = jnp.where(case == _C_REFINE, sg(h), st.lo)
+    hi = jnp.where(case == _C_REFINE_PAST, sg(h), st.hi)
+    h_newton = sg(h + delta)
     bad = ~a1_ok | (h_newton <= lo) | (h_newton >= hi)
     h_next = jnp.where(bad, 0.5 * (lo + hi), h_newton)
     theta = _hermite_root(sg(st.v), sg(v1), sg(st.a), sg(a1), sg(h), sg(V0))
