@@ -339,31 +339,17 @@ def init_lanes(
     )
 
 
-def _hermite_root(v0, v1, a0, a1, h, V0, iters: int = 0):
-    """First guess theta in (0, 1] for the crossing of w = 0 inside a step: a root of the
-    cubic Hermite interpolant of v(theta h) - V0 (secant start, `iters` Newton steps kept in
-    [0, 1]). It only seeds the safeguarded Newton iteration on the RK step length itself, so
-    it is kept cheap: every lane evaluates it in every iteration."""
-    m0 = h * a0
-    m1 = h * a1
-    # p(th) = c0 + c1 th + c2 th^2 + c3 th^3
+def _crossing_guess(v0, v1, a0, h, V0):
+    """First guess theta in (0, 1] for the crossing of w = 0 inside a step: the secant of
+    v(theta h) - V0 over the step; for a step that starts on w = 0 (after a reversal) the
+    secant of (v(theta h) - V0) / theta, whose value at theta = 0 is h a0. It only seeds the
+    safeguarded Newton iteration on the RK step length (which costs one or two more loop
+    iterations per event than a five-iteration root of the Hermite cubic did, but every lane
+    evaluates the guess in every iteration)."""
     c0 = v0 - V0
-    c1 = m0
-    c2 = 3 * (v1 - v0) - 2 * m0 - m1
-    c3 = 2 * (v0 - v1) + m0 + m1
-    # a step that starts on w = 0 (after a reversal) looks for the root of p(th) / th
-    at_zero = c0 == 0
-    e0 = jnp.where(at_zero, c1, c0)
-    e1 = jnp.where(at_zero, c2, c1)
-    e2 = jnp.where(at_zero, c3, c2)
-    e3 = jnp.where(at_zero, 0.0, c3)
-    f_hi = e0 + e1 + e2 + e3
-    den = e0 - f_hi
+    e0 = jnp.where(c0 == 0, h * a0, c0)
+    den = e0 - (v1 - V0)
     th = jnp.clip(e0 / jnp.where(den == 0, 1.0, den), 0.0, 1.0)
-    for _ in range(iters):
-        val = e0 + th * (e1 + th * (e2 + th * e3))
-        der = e1 + th * (2.0 * e2 + th * (3.0 * e3))
-        th = jnp.clip(th - val / jnp.where(der == 0, 1.0, der), 0.0, 1.0)
     return jnp.where(th > 0, th, 0.5)
 
 
@@ -390,15 +376,21 @@ def _clock_slack(t_target):
     return 16 * jnp.finfo(t_target.dtype).eps * jnp.abs(lax.stop_gradient(t_target))
 
 
-def _step_length(st: LaneState, t_target, dt):
-    """Nominal step `min(dt, t_target - t)`, whether it is truncated, and the step of this
-    iteration (the trial step `h_ev` of a lane refining an event)."""
+def _nominal_step(st: LaneState, t_target, dt):
+    """Whether the step is truncated at the target, and the nominal step `min(dt, t_target - t)`
+    (t the compensated clock)."""
     rem = t_target - st.t
     remaining = jnp.maximum(rem + st.t_c if _compensated_clock(rem.dtype) else rem, 0.0)
     trunc = remaining <= dt + _clock_slack(t_target)
-    h_nom = jnp.where(trunc, remaining, dt)
+    return trunc, jnp.where(trunc, remaining, dt)
+
+
+def _step_length(st: LaneState, t_target, dt):
+    """`_nominal_step` and the step of this iteration (the trial step `h_ev` of a lane
+    refining an event)."""
+    trunc, h_nom = _nominal_step(st, t_target, dt)
     h = jnp.where(st.ev, lax.stop_gradient(st.h_ev), h_nom)
-    return remaining, trunc, h_nom, h
+    return trunc, h_nom, h
 
 
 # what one exact-switch iteration does with a lane (the case code carried with the proposal)
@@ -442,7 +434,7 @@ def _exact_propose(osc, st: LaneState, t_target, dt, tab: ButcherTableau, max_it
     sg = lax.stop_gradient
     D, V0 = osc.D, osc.V0
     mu0 = osc.mu_static
-    _, trunc, h_nom, h = _step_length(st, t_target, dt)
+    trunc, h_nom, h = _step_length(st, t_target, dt)
     stick = st.mode == STICK
     s = jnp.where(st.mode == SLIP_BACKWARD, -1.0, 1.0).astype(dtype)
 
@@ -484,10 +476,10 @@ def _exact_step(osc, st: LaneState, t_target, dt, tab: ButcherTableau, max_iter:
     """One iteration of every lane (exact switch). Returns the new state and the mask of lanes
     whose clock moved."""
     pr = _exact_propose(osc, st, t_target, dt, tab, max_iter)
-    return _exact_accept(osc, st, pr, t_target, dt)
+    return _exact_accept(osc, st, pr, t_target)
 
 
-def _exact_accept(osc, st: LaneState, pr: _Proposal, t_target, dt):
+def _exact_accept(osc, st: LaneState, pr: _Proposal, t_target):
     """The event logic of one exact-switch iteration given the proposal
     `pr = _exact_propose(osc, st, t_target, dt, tab, max_iter)`.
 
@@ -577,9 +569,8 @@ def _exact_accept(osc, st: LaneState, pr: _Proposal, t_target, dt):
     h_newton = sg(h + delta)
     bad = ~a1_ok | (h_newton <= lo) | (h_newton >= hi)
     h_next = jnp.where(bad, 0.5 * (lo + hi), h_newton)
-    theta = _hermite_root(sg(st.v), sg(v1), sg(st.a), sg(a1), sg(h), sg(V0))
+    theta = _crossing_guess(sg(st.v), sg(v1), sg(st.a), sg(h), sg(V0))
     h_ev_new = jnp.where(new_event, sg(theta * h), jnp.where(refine, h_next, st.h_ev))
-    ev_new = jnp.where(case == _C_FROZEN, st.ev, new_event | refine)
     lo_new = jnp.where(new_event, 0.0, lo)
     hi_new = jnp.where(new_event, sg(h), hi)
     n_iter_new = jnp.where(new_event, 0, jnp.where(refine, st.n_iter + 1, st.n_iter))
@@ -593,19 +584,16 @@ def _exact_accept(osc, st: LaneState, pr: _Proposal, t_target, dt):
     n_steps = st.n_steps + moved.astype(jnp.int32)
     result = jnp.where(case == _C_NONFINITE, RESULTS.nonfinite, st.result)
 
-    def pick(new, old):
-        return jnp.where(frozen, old, new)
-
     new = LaneState(
         t=t_new,
         xi=xi_new,
         v=v_new,
         a=a_new.astype(dtype),
         mode=mode_new,
-        ev=pick(ev_new, st.ev),
+        ev=jnp.where(frozen, st.ev, new_event | refine),
         h_ev=h_ev_new,
-        lo=pick(lo_new, st.lo),
-        hi=pick(hi_new, st.hi),
+        lo=lo_new,
+        hi=hi_new,
         n_iter=n_iter_new,
         n_sticks=n_sticks,
         first_stick_time=first,
@@ -619,10 +607,7 @@ def _exact_accept(osc, st: LaneState, pr: _Proposal, t_target, dt):
 def _smooth_step(osc, st: LaneState, t_target, dt, tab: ButcherTableau, eps):
     dtype = st.xi.dtype
     active = (st.result == RESULTS.success) & (st.t < t_target)
-    rem = t_target - st.t
-    remaining = jnp.maximum(rem + st.t_c if _compensated_clock(dtype) else rem, 0.0)
-    trunc = remaining <= dt + _clock_slack(t_target)
-    h = jnp.where(trunc, remaining, dt)
+    trunc, h = _nominal_step(st, t_target, dt)
     accel = _smooth_accel(osc, eps)
     xi1, v1, a1 = _rk(accel, st.xi, st.v, st.a, h, tab)
     t_sum, c_sum = _clock_tick(st.t, st.t_c, h)
@@ -839,7 +824,7 @@ def _solve_lanes(osc, xi0, v0, t0, t1, dt, ts, eps, config: _Config):
         st, k, saves, pr = carry
         tt = target(st, k)
         if config.switch == "exact":
-            st2, _ = _exact_accept(osc, st, pr, tt, dt)
+            st2, _ = _exact_accept(osc, st, pr, tt)
         else:
             st2, _ = _smooth_step(osc, st, tt, dt, config.tab, eps)
         if config.save_ts:
