@@ -604,57 +604,62 @@ def _exact_accept(osc, st: LaneState, pr: _Proposal, t_target):
     return new, moved
 
 
-def _smooth_step(osc, st: LaneState, t_target, dt, tab: ButcherTableau, eps):
-    dtype = st.xi.dtype
-    active = (st.result == RESULTS.success) & (st.t < t_target)
+def _smooth_propose(osc, st: LaneState, t_target, dt, tab: ButcherTableau, eps):
+    """The RK step of the smoothed model for every lane and its case code (`_C_FROZEN`,
+    `_C_SLIP`, `_C_SLIP_END` or `_C_NONFINITE`; the mode is only a label here)."""
     trunc, h = _nominal_step(st, t_target, dt)
-    accel = _smooth_accel(osc, eps)
-    xi1, v1, a1 = _rk(accel, st.xi, st.v, st.a, h, tab)
+    xi1, v1, a1 = _rk(_smooth_accel(osc, eps), st.xi, st.v, st.a, h, tab)
+    finite = jnp.isfinite(xi1) & jnp.isfinite(v1) & jnp.isfinite(a1)
+    active = (st.result == RESULTS.success) & (st.t < t_target)
+    case = jnp.where(
+        active,
+        jnp.where(finite, jnp.where(trunc, _C_SLIP_END, _C_SLIP), _C_NONFINITE),
+        _C_FROZEN,
+    )
+    return _Proposal(xi1, v1, a1, case.astype(jnp.int32), h)
+
+
+def _smooth_accept(osc, st: LaneState, pr: _Proposal, t_target, eps):
+    """Apply the smoothed step `pr = _smooth_propose(...)` (carried through the solver loop for
+    the same reason as the exact switch's proposal, see `_exact_accept`)."""
+    dtype = st.xi.dtype
+    xi1, v1, a1, case, h = pr
+    upd = (case == _C_SLIP) | (case == _C_SLIP_END)
+    end = case == _C_SLIP_END
     t_sum, c_sum = _clock_tick(st.t, st.t_c, h)
-    t_new = jnp.where(trunc, t_target, t_sum)
-    t_c_new = jnp.where(trunc, 0.0, c_sum).astype(dtype) if _compensated_clock(dtype) else st.t_c
+    t_new = jnp.where(upd, jnp.where(end, t_target, t_sum), st.t)
+    if _compensated_clock(dtype):
+        t_c_new = jnp.where(upd, jnp.where(end, 0.0, c_sum), st.t_c).astype(dtype)
+    else:
+        t_c_new = st.t_c
     w = osc.V0 - v1
     in_band = jnp.abs(w) < eps
     mode_new = jnp.where(in_band, STICK, jnp.where(w > 0, SLIP_FORWARD, SLIP_BACKWARD))
-    mode_new = mode_new.astype(jnp.int32)
-    entered = in_band & (st.mode != STICK)
-    n_sticks = st.n_sticks + entered.astype(jnp.int32)
-    first = jnp.where(entered & jnp.isinf(st.first_stick_time), t_new, st.first_stick_time)
-    finite = jnp.isfinite(xi1) & jnp.isfinite(v1) & jnp.isfinite(a1)
-    result = jnp.where(active & ~finite, RESULTS.nonfinite, st.result)
-    upd = active & finite
-
-    def pick(new, old):
-        return jnp.where(upd, new, old)
-
-    new = eqx.tree_at(
-        lambda s: (
-            s.t,
-            s.t_c,
-            s.xi,
-            s.v,
-            s.a,
-            s.mode,
-            s.n_sticks,
-            s.first_stick_time,
-            s.n_steps,
-            s.result,
+    entered = upd & in_band & (st.mode != STICK)
+    new = LaneState(
+        t=t_new,
+        xi=jnp.where(upd, xi1, st.xi),
+        v=jnp.where(upd, v1, st.v),
+        a=jnp.where(upd, a1.astype(dtype), st.a),
+        mode=jnp.where(upd, mode_new, st.mode).astype(jnp.int32),
+        ev=st.ev,
+        h_ev=st.h_ev,
+        lo=st.lo,
+        hi=st.hi,
+        n_iter=st.n_iter,
+        n_sticks=st.n_sticks + entered.astype(jnp.int32),
+        first_stick_time=jnp.where(
+            entered & jnp.isinf(st.first_stick_time), t_new, st.first_stick_time
         ),
-        st,
-        (
-            pick(t_new, st.t),
-            pick(t_c_new, st.t_c),
-            pick(xi1, st.xi),
-            pick(v1, st.v),
-            pick(a1.astype(dtype), st.a),
-            pick(mode_new, st.mode),
-            pick(n_sticks, st.n_sticks),
-            pick(first, st.first_stick_time),
-            pick(st.n_steps + 1, st.n_steps),
-            result,
-        ),
+        n_steps=st.n_steps + upd.astype(jnp.int32),
+        result=jnp.where(case == _C_NONFINITE, RESULTS.nonfinite, st.result),
+        t_c=t_c_new,
     )
     return new, upd
+
+
+def _smooth_step(osc, st: LaneState, t_target, dt, tab: ButcherTableau, eps):
+    return _smooth_accept(osc, st, _smooth_propose(osc, st, t_target, dt, tab, eps), t_target, eps)
 
 
 def lane_step(
@@ -826,21 +831,18 @@ def _solve_lanes(osc, xi0, v0, t0, t1, dt, ts, eps, config: _Config):
         if config.switch == "exact":
             st2, _ = _exact_accept(osc, st, pr, tt)
         else:
-            st2, _ = _smooth_step(osc, st, tt, dt, config.tab, eps)
+            st2, _ = _smooth_accept(osc, st, pr, tt, eps)
         if config.save_ts:
             saves, k = save(saves, st2, k, st2.result == RESULTS.success)
-        if config.switch == "exact":
-            # the next iteration's RK proposal, carried (see _exact_accept)
-            pr = _exact_propose(
-                osc, st2, target(st2, k), dt, config.tab, config.max_event_iterations
-            )
-        return st2, k, saves, pr
+        # the next iteration's RK proposal, carried (see _exact_accept)
+        return st2, k, saves, propose(st2, target(st2, k))
 
-    if config.switch == "exact":
-        pr0 = _exact_propose(osc, st, target(st, k), dt, config.tab, config.max_event_iterations)
-    else:
-        pr0 = None
-    init = (st, k, (xs, vs, ms), pr0)
+    def propose(st, tt):
+        if config.switch == "exact":
+            return _exact_propose(osc, st, tt, dt, config.tab, config.max_event_iterations)
+        return _smooth_propose(osc, st, tt, dt, config.tab, eps)
+
+    init = (st, k, (xs, vs, ms), propose(st, target(st, k)))
     st, k, saves, _ = eqxi.while_loop(
         cond, body, init, max_steps=config.max_steps, kind=config.kind
     )
