@@ -1,0 +1,315 @@
+"""Pseudo-arclength continuation of sliding cycles in one parameter."""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._checks import check_positive
+from .._oscillator import BeltOscillator
+from ._cycles import find_limit_cycles
+from ._results import CycleBranch
+from ._return_map import _return_map_impl
+from ._stepping import _default_dt, _dtype, _max_steps, _traced
+from ._stick_slip import _osc_at
+
+
+@functools.partial(jax.jit, static_argnames=("name", "solver"))
+def _G_and_jac(osc, name, p, A, dt, max_steps, solver):
+    r"""$G(p, A) = (P(A; p) - A) / A$, its gradient $(G_p, G_A)$, and the cycle data."""
+
+    def G(x):
+        o = _osc_at(osc, name, x[0])
+        image, period, vmax, vmin, touched, result = _return_map_impl(
+            o, x[1], dt, max_steps, solver
+        )
+        return jnp.stack([(image - x[1]) / x[1], vmax - o.V0]), (
+            image,
+            period,
+            vmax,
+            vmin,
+            touched,
+            result,
+        )
+
+    x = jnp.stack([p, A])
+    (val, aux), jac = (G(x), jax.jacfwd(lambda y: G(y)[0])(x))
+    # multiplier P'(A) = 1 + G + A G_A
+    mult = 1.0 + val[0] + A * jac[0, 1]
+    return val, jac, mult, aux
+
+
+def _newton2(fun, x0, tol, max_iter):
+    """Newton on a 2-vector function `fun(x) -> (F, J)` (numpy). Returns x, converged, iters."""
+    x = np.array(x0, float)
+    for it in range(1, max_iter + 1):
+        F, J = fun(x)
+        if not np.all(np.isfinite(F)) or not np.all(np.isfinite(J)):
+            return x, False, it
+        try:
+            dx = np.linalg.solve(J, -F)
+        except np.linalg.LinAlgError:
+            return x, False, it
+        x = x + dx
+        if np.max(np.abs(dx) / np.maximum(np.abs(x), 1.0)) < tol:
+            F, _ = fun(x)
+            return x, bool(np.all(np.isfinite(F))), it
+    return x, False, max_iter
+
+
+def continue_cycles(
+    osc: BeltOscillator,
+    name: str,
+    *,
+    amplitude: float | None = None,
+    parameter_range: tuple[float, float] | None = None,
+    direction: int = 1,
+    ds: float = 0.01,
+    ds_min: float = 1e-5,
+    ds_max: float = 0.03,
+    max_points: int = 200,
+    amplitude_min: float = 2e-3,
+    stop_at_grazing: bool = True,
+    dt: float | None = None,
+    max_time: float = 8 * math.pi,
+    solver: str = "dopri8",
+    tol: float = 1e-11,
+) -> CycleBranch:
+    r"""Continue a sliding limit cycle in the parameter `name` by pseudo-arclength continuation
+    of $G(p, A) = (P(A; p) - A)/A = 0$ with step-size control.
+
+    Dividing by $A$ removes the trivial branch $A = 0$, so the nontrivial branch is regular up
+    to the Hopf point, where it reaches $A = 0$. Special points:
+
+    - **Hopf point**: when the branch comes below `amplitude_min`, $p$ is solved from
+      $G(p, A_h) = 0$ at a tiny $A_h$ (error $O(A_h^2)$) and continuation stops.
+    - **Folds**: sign changes of $dp/ds$ (located by a parabola through three points).
+    - **Grazing**: the cycle's maximum velocity reaches $V_0$; located by Newton on
+      $(G, \max\xi' - V_0) = 0$. With `stop_at_grazing` the branch ends there (beyond it the
+      cycle would cross $w = 0$ and is caught by stick-slip).
+
+    **Arguments:**
+
+    - `osc`: the oscillator at the start parameter value.
+    - `name`: `"D"`, `"V0"` or a field of the friction law.
+    - `amplitude`: section amplitude of the start cycle (a guess); default: the smallest cycle
+      found by [`jaxfric.find_limit_cycles`][] in (0.005, V0).
+    - `parameter_range`: `(lo, hi)`: stop when $p$ leaves it (default: no bound).
+    - `direction`: +1 or -1, initial direction of $p$.
+    - `ds`, `ds_min`, `ds_max`: arclength step (in the scaled variables $(p/|p_0|, A)$) and its
+      bounds. A step is halved when the corrector fails and grown by 1.5 after easy steps.
+    - `max_points`, `amplitude_min`, `stop_at_grazing`: stopping rules.
+    - `dt`, `max_time`, `solver`: return-map options; `tol`: corrector tolerance.
+
+    **Returns:** a [`jaxfric.CycleBranch`][].
+    """
+    if direction not in (1, -1):
+        raise ValueError(f"direction must be +1 or -1, got {direction}")
+    check_positive(ds, "ds")
+    dt = _default_dt(dt, solver)
+    ms = _max_steps(max_time, dt)
+    p0 = float(np.asarray(osc.parameter(name)))
+    scale = abs(p0) if p0 != 0 else 1.0
+    if amplitude is None:
+        cycles = find_limit_cycles(
+            osc, (0.005, float(osc.V0)), dt=dt, max_time=max_time, solver=solver
+        )
+        if not cycles:
+            raise ValueError(
+                f"continue_cycles: no sliding cycle found at {name} = {p0:g} with section "
+                f"amplitude in (0.005, V0); pass `amplitude`"
+            )
+        amplitude = float(cycles[0].section_amplitude)
+    dtype = _dtype(osc)
+    dt_a, ms_a = _traced(osc, dt, ms)
+
+    def evaluate(x):
+        val, jac, mult, aux = _G_and_jac(
+            osc,
+            name,
+            jnp.asarray(x[0] * scale, dtype),
+            jnp.asarray(x[1], dtype),
+            dt_a,
+            ms_a,
+            solver,
+        )
+        val, jac = np.asarray(val), np.asarray(jac) * np.array([[scale, 1.0], [scale, 1.0]])
+        return val, jac, float(mult), [np.asarray(a) for a in aux]
+
+    # correct the start point in A at fixed p
+    def fix_p(x):
+        val, jac, _, _ = evaluate(x)
+        return np.array([val[0], x[0] - p0 / scale]), np.array([jac[0], [1.0, 0.0]])
+
+    x, ok, _ = _newton2(fix_p, [p0 / scale, float(amplitude)], tol, 30)
+    if not ok or x[1] <= 0:
+        raise ValueError(f"continue_cycles: Newton failed for the start cycle at {name} = {p0:g}")
+
+    pts = []
+
+    def record(x, val, mult, aux):
+        image, period, vmax, vmin, touched, result = aux
+        pts.append(
+            dict(
+                p=x[0] * scale,
+                A=x[1],
+                vmax=float(vmax),
+                vamp=float(max(vmax, -vmin)),
+                period=float(period),
+                mult=mult,
+                touched=bool(touched),
+                g=float(val[1]),
+            )
+        )
+
+    val, jac, mult, aux = evaluate(x)
+    record(x, val, mult, aux)
+    t = np.array([jac[0, 1], -jac[0, 0]])
+    t = t / np.linalg.norm(t)
+    if np.sign(t[0]) != direction and t[0] != 0:
+        t = -t
+    tangents = [t]
+    hopf = np.nan
+    grazing = np.nan
+    grazing_A = np.nan
+    folds = []
+    reason = "max_points"
+    h = float(ds)
+    lo, hi = parameter_range if parameter_range is not None else (-np.inf, np.inf)
+    while len(pts) < max_points:
+        xp = x + h * t
+
+        def corr(y, xp=xp, t=t):
+            val, jac, _, _ = evaluate(y)
+            return np.array([val[0], t @ (y - xp)]), np.array([jac[0], t])
+
+        y, ok, its = _newton2(corr, xp, tol, 8)
+        if ok and y[1] <= 0:
+            ok = False
+        if not ok:
+            if x[1] < 4 * amplitude_min and t[1] < 0:
+                reason = "hopf"
+                break
+            h *= 0.5
+            if h < ds_min:
+                reason = "failed"
+                break
+            continue
+        out_of_range = not (lo <= y[0] * scale <= hi)
+        if out_of_range:
+            # end exactly on the range boundary: solve for A at the boundary value
+            pb = (lo if y[0] * scale < lo else hi) / scale
+
+            def fix_b(z, pb=pb):
+                val, jac, _, _ = evaluate(z)
+                return np.array([val[0], z[0] - pb]), np.array([jac[0], [1.0, 0.0]])
+
+            yb, okb, _ = _newton2(fix_b, [pb, y[1]], tol, 20)
+            if okb and yb[1] > 0:
+                y = yb
+        val, jac, mult, aux = evaluate(y)
+        tn = np.array([jac[0, 1], -jac[0, 0]])
+        tn = tn / np.linalg.norm(tn)
+        if tn @ t < 0:
+            tn = -tn
+        record(y, val, mult, aux)
+        if np.sign(tn[0]) != np.sign(t[0]) and len(pts) >= 3:
+            p3 = np.array([q["p"] for q in pts[-3:]])
+            a3 = np.array([q["A"] for q in pts[-3:]])
+            c = np.polyfit(a3 - a3[1], p3, 2)
+            af = -c[1] / (2 * c[0]) if c[0] != 0 else 0.0
+            folds.append(float(np.polyval(c, af)))
+        # grazing
+        if pts[-2]["g"] < 0 <= pts[-1]["g"] or pts[-2]["g"] > 0 >= pts[-1]["g"]:
+            f0, f1 = pts[-2]["g"], pts[-1]["g"]
+            lam = f0 / (f0 - f1)
+            xg0 = (1 - lam) * x + lam * y
+
+            def graze(z):
+                val, jac, _, _ = evaluate(z)
+                return val, jac
+
+            xg, okg, _ = _newton2(graze, xg0, tol, 20)
+            if okg:
+                grazing, grazing_A = float(xg[0] * scale), float(xg[1])
+            else:
+                grazing, grazing_A = float(xg0[0] * scale), float(xg0[1])
+            if stop_at_grazing:
+                reason = "grazing"
+                if okg:  # end the branch exactly at the grazing point
+                    pts.pop()
+                    val_g, _, mult_g, aux_g = evaluate(xg)
+                    record(xg, val_g, mult_g, aux_g)
+                x, t = y, tn
+                break
+        x, t = y, tn
+        tangents.append(t)
+        if out_of_range:
+            reason = "range"
+            break
+        if x[1] < amplitude_min and t[1] < 0:
+            reason = "hopf"
+            break
+        h = min(h * 1.5, ds_max) if its <= 3 else (h * 0.7 if its >= 6 else h)
+        h = max(h, ds_min)
+    if reason == "hopf":
+        A_h = 1e-5 * max(float(osc.V0), 1.0)
+
+        def fix_A(z):
+            val, jac, _, _ = evaluate(z)
+            return np.array([val[0], z[1] - A_h]), np.array([jac[0], [0.0, 1.0]])
+
+        zh, okh, _ = _newton2(fix_A, [x[0], A_h], tol, 30)
+        if okh:
+            hopf = float(zh[0] * scale)
+            val, jac, mult, aux = evaluate(zh)
+            record(zh, val, mult, aux)
+    arr = lambda key, dt_=None: jnp.asarray(np.array([q[key] for q in pts]), dt_)  # noqa: E731
+    mult = arr("mult", dtype)
+    return CycleBranch(
+        parameter_name=name,
+        parameter=arr("p", dtype),
+        section_amplitude=arr("A", dtype),
+        velocity_amplitude=arr("vamp", dtype),
+        velocity_max=arr("vmax", dtype),
+        period=arr("period", dtype),
+        multiplier=mult,
+        stable=jnp.abs(mult) < 1,
+        touches_stick=arr("touched"),
+        hopf=jnp.asarray(hopf, dtype),
+        folds=tuple(folds),
+        grazing=jnp.asarray(grazing, dtype),
+        grazing_amplitude=jnp.asarray(grazing_A, dtype),
+        stop_reason=reason,
+    )
+
+
+def _join(backward: CycleBranch, forward: CycleBranch) -> CycleBranch:
+    """One branch from two continuations started at the same point in opposite directions."""
+
+    def cat(a, b):
+        return jnp.concatenate([jnp.flip(a)[:-1], b])
+
+    def first(a, b):
+        return a if np.isfinite(float(a)) else b
+
+    return CycleBranch(
+        parameter_name=forward.parameter_name,
+        parameter=cat(backward.parameter, forward.parameter),
+        section_amplitude=cat(backward.section_amplitude, forward.section_amplitude),
+        velocity_amplitude=cat(backward.velocity_amplitude, forward.velocity_amplitude),
+        velocity_max=cat(backward.velocity_max, forward.velocity_max),
+        period=cat(backward.period, forward.period),
+        multiplier=cat(backward.multiplier, forward.multiplier),
+        stable=cat(backward.stable, forward.stable),
+        touches_stick=cat(backward.touches_stick, forward.touches_stick),
+        hopf=first(forward.hopf, backward.hopf),
+        folds=backward.folds + forward.folds,
+        grazing=first(forward.grazing, backward.grazing),
+        grazing_amplitude=first(forward.grazing_amplitude, backward.grazing_amplitude),
+        stop_reason=f"{backward.stop_reason}/{forward.stop_reason}",
+    )

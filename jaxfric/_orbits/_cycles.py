@@ -1,0 +1,210 @@
+"""Sliding limit cycles: shooting (Newton on the return map) and the bracketed search."""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import lineax as lx
+import numpy as np
+import optimistix as optx
+from jaxtyping import ArrayLike
+
+from .._checks import check_positive, check_range
+from .._oscillator import BeltOscillator
+from ._results import LimitCycle, ORBIT_RESULTS, ReturnMap
+from ._return_map import _return_map_impl, return_map
+from ._stepping import _default_dt, _dtype, _max_steps, _traced
+
+
+def _cycle_from_map(osc, rm: ReturnMap) -> LimitCycle:
+    xs = osc.steady_state()
+    A = rm.amplitude
+    return LimitCycle(
+        section_amplitude=A,
+        velocity_amplitude=rm.velocity_amplitude,
+        velocity_max=rm.velocity_max,
+        velocity_min=rm.velocity_min,
+        period=rm.period,
+        multiplier=rm.derivative,
+        stable=jnp.abs(rm.derivative) < 1,
+        touches_stick=rm.touches_stick,
+        residual=jnp.abs(rm.image - A),
+        section_state=jnp.stack([xs + A, jnp.zeros_like(A)], axis=-1),
+        result=rm.result,
+    )
+
+
+@eqx.filter_jit
+def _newton_cycles(osc, A0, dt, max_steps, solver, rtol, atol, max_newton):
+    """Newton (optimistix) on $P(A) - A$ for a vector of independent cycles: the Jacobian is
+    diagonal (tagged), so each iteration costs one forward-mode return-map evaluation."""
+
+    def fn(a, args):
+        return _return_map_impl(osc, a, dt, max_steps, solver)[0] - a
+
+    sol = optx.root_find(
+        fn,
+        optx.Newton(rtol=rtol, atol=atol),
+        A0,
+        max_steps=max_newton,
+        throw=False,
+        tags=frozenset({lx.diagonal_tag}),
+    )
+    return sol.value, sol.result == optx.RESULTS.successful
+
+
+def _bracketed_newton(osc, a, b, fa, dt, max_time, solver, rtol, atol, max_iter=40):
+    """Vectorised safeguarded Newton on $P(A) - A$ inside brackets `[a, b]` (numpy arrays):
+    a Newton step leaving the bracket is replaced by bisection, and the bracket shrinks with the
+    sign of the residual. Uses only the derivative return map (one compiled function)."""
+    x = 0.5 * (a + b)
+    sa = np.sign(fa)
+    for _ in range(max_iter):
+        rm = return_map(
+            osc, jnp.asarray(x), dt=dt, max_time=max_time, solver=solver, derivative=True
+        )
+        F = np.asarray(rm.image) - x
+        dF = np.asarray(rm.derivative) - 1.0
+        F = np.where(np.isfinite(F), F, np.nan)
+        left = np.sign(F) == sa
+        a = np.where(left, x, a)
+        b = np.where(left, b, x)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xn = x - F / dF
+        inside = np.isfinite(xn) & (xn > np.minimum(a, b)) & (xn < np.maximum(a, b))
+        xn = np.where(inside, xn, 0.5 * (a + b))
+        xn = np.where(F == 0, x, xn)
+        step = np.abs(xn - x)
+        x = xn
+        if np.all(step <= rtol * np.abs(x) + atol):
+            break
+    rm = return_map(osc, jnp.asarray(x), dt=dt, max_time=max_time, solver=solver, derivative=True)
+    return _cycle_from_map(osc, rm)
+
+
+def limit_cycle(
+    osc: BeltOscillator,
+    amplitude: ArrayLike,
+    *,
+    dt: float | None = None,
+    max_time: float = 8 * math.pi,
+    solver: str = "dopri8",
+    rtol: float = 1e-13,
+    atol: float = 1e-14,
+    max_newton: int = 40,
+) -> LimitCycle:
+    r"""Refine a sliding limit cycle from a guess of its section amplitude, by Newton's method
+    on $P(A) - A = 0$ (`optimistix.Newton`; the Jacobian by forward-mode autodiff).
+
+    **Arguments:** `osc`; `amplitude` (a guess, scalar or 1-D array: one cycle per entry); the
+    return-map options of [`jaxfric.return_map`][]; Newton tolerances `rtol`, `atol` on the
+    amplitude step and `max_newton` iterations.
+
+    **Returns:** a [`jaxfric.LimitCycle`][] (fields with the shape of `amplitude`). Check
+    `result == 0` and `residual`; a failed Newton iteration gives `result = no_return`.
+    """
+    A0 = jnp.atleast_1d(jnp.asarray(amplitude, _dtype(osc)))
+    dt = _default_dt(dt, solver)
+    ms = _max_steps(max_time, dt)
+    A, ok = _newton_cycles(osc, A0.ravel(), *_traced(osc, dt, ms), solver, rtol, atol, max_newton)
+    A = jnp.where(A > 0, A, A0.ravel())
+    rm = return_map(osc, A, dt=dt, max_time=max_time, solver=solver, derivative=True)
+    cyc = _cycle_from_map(osc, rm)
+    # Newton's termination is over all lanes together: judge each lane by its residual
+    bad = (A <= 0) | (~ok & ~(cyc.residual <= 1e3 * (rtol * A + atol)))
+    cyc = eqx.tree_at(
+        lambda c: c.result,
+        cyc,
+        jnp.where(bad & (cyc.result == 0), ORBIT_RESULTS.no_return, cyc.result),
+    )
+    if jnp.ndim(amplitude) == 0:
+        cyc = jax.tree.map(lambda x: x[0], cyc)
+    return cyc
+
+
+def find_limit_cycles(
+    osc: BeltOscillator,
+    amplitudes: tuple[float, float] = (0.01, 0.5),
+    *,
+    n: int = 64,
+    dt: float | None = None,
+    max_time: float = 8 * math.pi,
+    solver: str = "dopri8",
+    include_touching: bool = True,
+    rtol: float = 1e-13,
+    atol: float = 1e-14,
+) -> tuple[LimitCycle, ...]:
+    r"""All sliding limit cycles with section amplitude in a range.
+
+    Evaluates $F(A) = P(A) - A$ on a vectorised grid of `n` amplitudes in `amplitudes = (lo,
+    hi)`, brackets its sign changes (between grid points where the map is defined), and solves
+    all brackets at once by a safeguarded Newton iteration (Newton steps with the autodiff
+    derivative $P'(A) - 1$, bisection when a step leaves its bracket), to `rtol`/`atol`.
+
+    **Arguments:**
+
+    - `osc`: the oscillator (scalar parameters).
+    - `amplitudes`: `(lo, hi)`, `0 < lo < hi`, section amplitudes $A = \xi - \xi_S$.
+    - `n`: number of grid points (>= 2). Cycles closer together than the grid spacing may be
+      missed (two roots in one cell).
+    - `include_touching`: keep cycles that reach $w = 0$ (flagged `touches_stick`); with
+      `False` they are dropped.
+    - `dt`, `max_time`, `solver`, `rtol`, `atol`: as in [`jaxfric.limit_cycle`][].
+
+    **Returns:** a tuple of [`jaxfric.LimitCycle`][] (scalar fields), sorted by amplitude.
+
+    !!! example
+
+        ```python
+        osc = jf.BeltOscillator.paper_example(D=0.04)
+        (cyc,) = jf.find_limit_cycles(osc, amplitudes=(0.01, 0.5))
+        cyc.multiplier > 1   # unstable: the subcritical Hopf bifurcation
+        ```
+    """
+    lo, hi = amplitudes
+    check_positive(lo, "amplitudes[0]")
+    check_range(hi, "amplitudes[1]", lo=float(lo))
+    if float(hi) <= float(lo):
+        raise ValueError(f"amplitudes must be (lo, hi) with lo < hi, got {amplitudes}")
+    if int(n) < 2:
+        raise ValueError(f"n must be >= 2, got {n}")
+    dt = _default_dt(dt, solver)
+    grid = np.linspace(float(lo), float(hi), int(n))
+    rm = return_map(
+        osc,
+        jnp.asarray(grid, _dtype(osc)),
+        dt=dt,
+        max_time=max_time,
+        solver=solver,
+        derivative=True,
+    )
+    F = np.asarray(rm.image) - grid
+    okg = np.asarray(rm.result) == ORBIT_RESULTS.success
+    idx = [
+        i
+        for i in range(len(grid) - 1)
+        if okg[i] and okg[i + 1] and (F[i] == 0 or np.sign(F[i]) != np.sign(F[i + 1]))
+    ]
+    idx = [i for i in idx if not (F[i + 1] == 0 and i + 1 in idx)]
+    if not idx:
+        return ()
+    # pad the brackets to the grid size, so the compiled return map is reused
+    k = len(idx)
+    idx_p = np.array(idx + [idx[0]] * (len(grid) - k))
+    a, b = grid[idx_p], grid[idx_p + 1]
+    fa = F[idx_p]
+    cyc = _bracketed_newton(osc, a, b, fa, dt, max_time, solver, rtol, atol)
+    out = []
+    for i in range(k):
+        c = jax.tree.map(lambda x: x[i], cyc)
+        A = float(c.section_amplitude)
+        if int(c.result) != 0 or not (a[i] - 1e-9 <= A <= b[i] + 1e-9):
+            continue
+        if not include_touching and bool(c.touches_stick):
+            continue
+        out.append(c)
+    out.sort(key=lambda c: float(c.section_amplitude))
+    return tuple(out)
