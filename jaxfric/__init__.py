@@ -50,6 +50,7 @@ from ._basins import (
     BasinMap as BasinMap,
     basins as basins,
     BasinSweep as BasinSweep,
+    clear_attractor_memo as clear_attractor_memo,
     DIVERGED as DIVERGED,
     find_attractors as find_attractors,
     label_name as label_name,

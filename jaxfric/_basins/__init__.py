@@ -8,6 +8,7 @@ grids, samples, chunks, shards, checkpoints, processes), `_io` (save/load), `_sw
 
 from ._attractors import (
     Attractors as Attractors,
+    clear_attractor_memo as clear_attractor_memo,
     find_attractors as find_attractors,
     return_map_numeric as return_map_numeric,
     SlidingCycle as SlidingCycle,

@@ -14,11 +14,18 @@ orbit and the stick-exit orbit; if the stick-exit orbit returns to stick, they a
 every other case the fast path keeps integrating (no shortcut is taken where none is proven).
 
 The return map is evaluated with the same lane kernel and step as the classifiers, so the
-cycles are the fixed points of the *numerical* map the labels are computed with.
+cycles are the fixed points of the *numerical* map the labels are computed with. Everything
+here runs on one compiled section kernel (lanes from any states, stopping at the section, at a
+stick, at a reversal or at a time; the first lanes' states recorded for the orbit traces):
+$A_\text{stick}$ by multisection, the cycles by the shared fixed-point search of the orbits
+package (one vectorised scan, then multisection of all brackets at once), the fate of the
+stick-exit orbit by following it from section to section through the interval table, as the
+fast labeller does. Results are remembered per oscillator values and settings (`_MEMO`).
 """
 
 from __future__ import annotations
 
+import collections
 import functools
 
 import equinox as eqx
@@ -26,40 +33,139 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._checks import is_concrete
+from .._orbits import find_limit_cycles, LimitCycle, ORBIT_RESULTS, StickSlipCycle
+from .._orbits._search import polish_multisection, sign_changes
+from .._oscillator import BeltOscillator
 from . import _kernel as K
 from ._classify import label_states, MAX_CYCLES, Tables
 from ._codes import _CONTINUE, SLIDING_CYCLE, STEADY_SLIDING, STICK_SLIP
 
 
-# ----------------------------------------------------------------------------- return map
-@functools.partial(eqx.filter_jit)
-def _return_map_jit(osc, A, dt, t_cap):
-    xs = osc.steady_state()
-    xi = xs + A
-    v = jnp.zeros_like(A)
-    ln = K.make_lanes(osc, xi, v, dt, d=jnp.ones_like(A))
-    n = A.shape[0]
-    out_A = jnp.full((n,), jnp.nan, A.dtype)
-    out_T = jnp.full((n,), jnp.nan, A.dtype)
-    status = jnp.zeros((n,), jnp.int32)  # 0 running, 1 returned, 2 touched stick line, 3 timeout
+# deprecated aliases: the attractors use the orbit result types of the orbits package
+SlidingCycle = LimitCycle
+StickSlipOrbit = StickSlipCycle
+
+# ----------------------------------------------------------------------------- section kernel
+_RUN, _SECTION, _REVERSED, _TIMEOUT, _STUCK = 0, 1, 2, 3, 4
+_PAD = 256  # lanes of every kernel call (fixed shape: one compilation)
+_REC = 8192  # recorded steps per traced lane
+_REC_LANES = MAX_CYCLES  # lanes whose states are recorded
+
+
+@eqx.filter_jit
+def _section_jit(osc, xi, v, d, dt, t_cap, stop_section, stop_reverse):
+    """Lanes from `(xi, v)` in direction `d`, stepped with the labeller's kernel until each
+    lands on the section (if `stop_section`), sticks, reverses (if `stop_reverse`), becomes
+    non-finite or reaches `t_cap`. The first `_REC_LANES` lanes record `(t, xi, v)` after every
+    step that moves them."""
+    ln = K.make_lanes(osc, xi, v, dt, d=d)
+    n = xi.shape[0]
+    dtype = xi.dtype
+    nan = jnp.full((n,), jnp.nan, dtype)
+    c0 = dict(
+        ln=ln,
+        status=jnp.zeros((n,), jnp.int32),
+        A_first=nan,
+        t_end=nan,
+        xi_end=nan,
+        nrev=jnp.zeros((n,), jnp.int32),
+        rec=jnp.zeros((_REC_LANES, _REC, 3), dtype),
+        nrec=jnp.zeros((_REC_LANES,), jnp.int32),
+    )
 
     def cond(c):
-        return jnp.any(c[3] == 0)
+        return jnp.any(c["status"] == _RUN)
 
     def body(c):
-        ln, out_A, out_T, status = c
+        ln = c["ln"]
         new, ev = K.step(osc, ln, dt)
-        run = status == 0
-        ret = run & ev.section
-        tch = run & ev.touched
-        tmo = run & ~ret & ~tch & ((new.t >= t_cap) | ~jnp.isfinite(new.xi))
-        out_A = jnp.where(ret, ev.amplitude, out_A)
-        out_T = jnp.where(ret, new.t, out_T)
-        status = jnp.where(ret, 1, jnp.where(tch, 2, jnp.where(tmo, 3, status)))
-        return new, out_A, out_T, status
+        run = c["status"] == _RUN
+        sec = run & ev.section
+        stuck = run & ev.stuck
+        rev = run & ev.reversed
+        bad = run & ~(jnp.isfinite(new.xi) & jnp.isfinite(new.v))
+        status = jnp.where(
+            stuck,
+            _STUCK,
+            jnp.where(
+                sec & stop_section,
+                _SECTION,
+                jnp.where(
+                    rev & stop_reverse,
+                    _REVERSED,
+                    jnp.where(run & (bad | (new.t >= t_cap)), _TIMEOUT, c["status"]),
+                ),
+            ),
+        ).astype(jnp.int32)
+        stop = run & (status != _RUN)
+        A_first = jnp.where(sec & jnp.isnan(c["A_first"]), ev.amplitude, c["A_first"])
+        moved = run & (new.t != ln.t)
+        m = moved[:_REC_LANES]
+        row = jnp.stack([new.t, new.xi, new.v], -1)[:_REC_LANES]
+        idx = jnp.where(m, c["nrec"], _REC)
+        rec = c["rec"].at[jnp.arange(_REC_LANES), idx].set(row, mode="drop")
+        return dict(
+            ln=K.where_lanes(run, new, ln),
+            status=status,
+            A_first=A_first,
+            t_end=jnp.where(stop, new.t, c["t_end"]),
+            xi_end=jnp.where(stop, jnp.where(stuck, ev.stick_xi, new.xi), c["xi_end"]),
+            nrev=c["nrev"] + rev.astype(jnp.int32),
+            rec=rec,
+            nrec=jnp.minimum(c["nrec"] + m.astype(jnp.int32), _REC),
+        )
 
-    _, out_A, out_T, status = jax.lax.while_loop(cond, body, (ln, out_A, out_T, status))
-    return out_A, out_T, status
+    c = jax.lax.while_loop(cond, body, c0)
+    return c["status"], c["A_first"], c["t_end"], c["xi_end"], c["nrev"], c["rec"], c["nrec"]
+
+
+def _plain(osc):
+    """The oscillator without physical scales and with strongly typed parameters of one dtype
+    (neither enters the dynamics; so one compiled kernel serves every oscillator of a law
+    type, with or without scales, built from ints or floats)."""
+    dtype = jnp.result_type(osc.D)
+    law = jax.tree.map(lambda x: jnp.array(x, dtype=dtype), osc.law)
+    return BeltOscillator(
+        D=jnp.array(osc.D, dtype=dtype), V0=jnp.array(osc.V0, dtype=dtype), law=law
+    )
+
+
+def _run(osc, xi, v, *, dt, t_cap, stop_section=True, stop_reverse=True):
+    """Numpy front end of `_section_jit`, in batches of `_PAD` lanes (forward slip, `d = 1`)."""
+    xi = np.atleast_1d(np.asarray(xi, float))
+    v = np.broadcast_to(np.asarray(v, float), xi.shape)
+    n = xi.shape[0]
+    dtype = jnp.result_type(osc.D)
+    po = _plain(osc)
+    outs = []
+    for s in range(0, max(n, 1), _PAD):
+        xb = np.full(_PAD, xi[s] if n else 0.0)
+        vb = np.full(_PAD, v[s] if n else 0.0)
+        k = min(_PAD, n - s)
+        xb[:k], vb[:k] = xi[s : s + k], v[s : s + k]
+        out = _section_jit(
+            po,
+            jnp.asarray(xb, dtype),
+            jnp.asarray(vb, dtype),
+            jnp.ones(_PAD, dtype),
+            jnp.asarray(dt, dtype),
+            jnp.asarray(t_cap, dtype),
+            jnp.asarray(bool(stop_section)),
+            jnp.asarray(bool(stop_reverse)),
+        )
+        outs.append([np.asarray(o) for o in out] + [k])
+    status = np.concatenate([o[0][: o[-1]] for o in outs])
+    A_first = np.concatenate([o[1][: o[-1]] for o in outs])
+    t_end = np.concatenate([o[2][: o[-1]] for o in outs])
+    xi_end = np.concatenate([o[3][: o[-1]] for o in outs])
+    nrev = np.concatenate([o[4][: o[-1]] for o in outs])
+    # traces of the first lanes of the first batch, the start state prepended
+    rec, nrec = outs[0][5], outs[0][6]
+    traces = [
+        np.concatenate([[[0.0, xi[j], v[j]]], rec[j, : nrec[j]]]) for j in range(min(n, _REC_LANES))
+    ]
+    return dict(status=status, A=A_first, t=t_end, xi=xi_end, nrev=nrev, traces=traces)
 
 
 def return_map_numeric(osc, amplitudes, *, dt=0.05, t_cap=200.0):
@@ -69,56 +175,11 @@ def return_map_numeric(osc, amplitudes, *, dt=0.05, t_cap=200.0):
     status (1 returned, 2 the orbit reaches the stick line first, 3 no return before `t_cap`).
     """
     A = np.atleast_1d(np.asarray(amplitudes, dtype=float))
-    n = A.shape[0]
-    size = _PAD * max(1, -(-n // _PAD))  # fixed shapes: no recompiles
-    Ap = np.full(size, A[0] if n else 0.1)
-    Ap[:n] = A
-    dtype = jnp.result_type(osc.D)
-    A1, T, st = _return_map_jit(
-        osc, jnp.asarray(Ap, dtype), jnp.asarray(dt, dtype), jnp.asarray(t_cap, dtype)
-    )
-    return np.asarray(A1)[:n], np.asarray(T)[:n], np.asarray(st)[:n]
-
-
-_PAD = 256
-
-
-# ----------------------------------------------------------------------------- results
-class SlidingCycle(eqx.Module):
-    """A pure-sliding limit cycle found on the section.
-
-    **Fields:** `section_amplitude` ($A = \\xi - \\xi_S$ at $\\xi' = 0$), `period`,
-    `multiplier` (derivative of the return map), `stable`, `label` (the basin label of a stable
-    cycle, `SLIDING_CYCLE + k`, or -2 for an unstable one), `orbit` ((n, 2) states over one
-    period, for plots), `velocity_amplitude` (max $|\\xi'|$ on the orbit).
-    """
-
-    section_amplitude: float
-    period: float
-    multiplier: float
-    stable: bool
-    label: int
-    orbit: np.ndarray
-    velocity_amplitude: float
-
-
-class StickSlipOrbit(eqx.Module):
-    """The orbit leaving stick at $(\\mu(0) - 2 D V_0, V_0)$.
-
-    **Fields:** `exists` (the orbit returns to stick: a stick-slip cycle), `period` (slip time +
-    stick time), `stick_time`, `slip_time`, `return_xi` (where it sticks again), `fate` (the
-    label of every trajectory that sticks), `orbit` ((n, 2) states for plots, including the
-    stick segment), `section_amplitude` (its first return to the section, $P(A_\\text{stick})$).
-    """
-
-    exists: bool
-    period: float
-    stick_time: float
-    slip_time: float
-    return_xi: float
-    fate: int
-    orbit: np.ndarray
-    section_amplitude: float
+    xs = float(osc.steady_state())
+    r = _run(osc, xs + A, np.zeros_like(A), dt=dt, t_cap=t_cap)
+    st = np.where(r["status"] == _STUCK, _REVERSED, r["status"])
+    ret = st == _SECTION
+    return np.where(ret, r["A"], np.nan), np.where(ret, r["t"], np.nan), st
 
 
 class Attractors(eqx.Module):
@@ -127,8 +188,8 @@ class Attractors(eqx.Module):
     **Fields:**
 
     - `steady_state`: $(\\xi_S, 0)$; `steady_stable`: linear stability of steady sliding.
-    - `cycles`: tuple of [`jaxfric.SlidingCycle`][] (stable and unstable, ascending amplitude).
-    - `stick_slip`: [`jaxfric.StickSlipOrbit`][].
+    - `cycles`: tuple of [`jaxfric.LimitCycle`][] (stable and unstable, ascending amplitude).
+    - `stick_slip`: [`jaxfric.StickSlipCycle`][].
     - `a_stick`: largest section amplitude whose orbit stays in forward slip for one revolution.
     - `interval_bounds`, `interval_labels`: the fast path's table (label -2 = keep integrating).
     - `fp_tol`, `cycle_tol`: convergence tolerances of the brute-force classifier.
@@ -186,43 +247,18 @@ class Attractors(eqx.Module):
         )
 
 
-# ----------------------------------------------------------------------------- tracing
-@functools.partial(eqx.filter_jit)
-def _trace_jit(osc, y0, d0, dt, n_steps):
-    ln = K.make_lanes(osc, y0[:1], y0[1:], dt, d=d0[None])
-
-    def body(ln, _):
-        new, ev = K.step(osc, ln, dt, resolve_stick=True)
-        rec = (new.t[0], new.xi[0], new.v[0], ev.section[0], ev.stuck[0], ev.stick_xi[0])
-        return new, rec
-
-    _, rec = jax.lax.scan(body, ln, None, length=n_steps)
-    return rec
-
-
-def _trace(osc, y0, d0, dt, n_steps):
-    dtype = jnp.result_type(osc.D)
-    rec = _trace_jit(
-        osc,
-        jnp.asarray(y0, dtype),
-        jnp.asarray(d0, dtype),
-        jnp.asarray(dt, dtype),
-        int(n_steps),
-    )
-    return tuple(np.asarray(r) for r in rec)
-
-
 # ----------------------------------------------------------------------------- search
 def _find_a_stick(osc, dt, a_big):
-    """Sup of the amplitudes whose orbit does not reach the stick line (multisection)."""
+    """Sup of the amplitudes whose orbit does not reach the stick line (multisection, every
+    evaluation splitting the bracket into `_PAD` parts)."""
     lo, hi = 0.0, float(a_big)
-    A1, _, st = return_map_numeric(osc, [hi], dt=dt)
-    if st[0] != 2:
+    _, _, st = return_map_numeric(osc, [hi], dt=dt)
+    if st[0] != _REVERSED:
         return hi, False
     for _ in range(12):
-        grid = np.linspace(lo, hi, 34)[1:-1]
+        grid = np.linspace(lo, hi, _PAD + 1)[1:-1]
         _, _, st = return_map_numeric(osc, grid, dt=dt)
-        touched = st == 2
+        touched = st == _REVERSED
         if touched.any():
             j = int(np.argmax(touched))
             hi = grid[j]
@@ -234,21 +270,42 @@ def _find_a_stick(osc, dt, a_big):
     return lo, True
 
 
-def _bisect_cycles(osc, brackets, dt):
-    lo = np.array([b[0] for b in brackets], float)
-    hi = np.array([b[1] for b in brackets], float)
-    g_lo = np.array([b[2] for b in brackets], float)
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        A1, _, st = return_map_numeric(osc, mid, dt=dt)
-        g = A1 - mid
-        same = np.sign(g) == np.sign(g_lo)
-        lo = np.where(same, mid, lo)
-        g_lo = np.where(same, g, g_lo)
-        hi = np.where(same, hi, mid)
-        if np.all(hi - lo < 1e-14 * np.maximum(1.0, hi)):
-            break
-    return 0.5 * (lo + hi)
+def _residual_map(osc, dt):
+    """$F(A) = P(A) - A$ of the labeller's map (NaN where it does not return)."""
+
+    def F(x):
+        A1, _, _ = return_map_numeric(osc, x, dt=dt)
+        return A1 - x
+
+    return F
+
+
+def _memo_key(osc, method, dt, t_max, n_scan, cycles, cycle_search):
+    leaves, treedef = jax.tree.flatten(osc.law)
+    vals = [osc.D, osc.V0, *leaves]
+    if not all(is_concrete(x) for x in vals):
+        return None
+    arr = [np.asarray(x) for x in vals]
+    cyc = None if cycles is None else tuple(np.atleast_1d(np.asarray(cycles, float)).tolist())
+    return (
+        treedef,
+        tuple((a.dtype.str, a.shape, a.tobytes()) for a in arr),
+        method,
+        float(dt),
+        float(t_max),
+        int(n_scan),
+        cyc,
+        cycle_search,
+    )
+
+
+_MEMO: collections.OrderedDict = collections.OrderedDict()
+_MEMO_SIZE = 64
+
+
+def clear_attractor_memo() -> None:
+    """Forget the attractors remembered by [`jaxfric.find_attractors`][]."""
+    _MEMO.clear()
 
 
 def find_attractors(
@@ -259,7 +316,8 @@ def find_attractors(
     t_max: float = 20000.0,
     n_scan: int = 256,
     cycles=None,
-    cycle_search: str = "orbits",
+    cycle_search: str = "scan",
+    memo: bool = True,
 ) -> Attractors:
     r"""Find the attractors and the section structure of `osc` (see the module docstring).
 
@@ -269,43 +327,50 @@ def find_attractors(
     - `method`: `"fast"` or `"brute"`: the classifier used for the stick-exit orbit's fate.
     - `dt`: RK4 step of the lane kernel (dimensionless time).
     - `t_max`: time horizon of a trajectory (beyond it: `UNRESOLVED`).
-    - `n_scan`: number of section amplitudes scanned for sign changes of $P(A) - A$.
-    - `cycles`: optional known cycle section amplitudes; each is re-polished (bisection in a
-      narrow bracket) as a fixed point of the numerical return map used for the labels.
-    - `cycle_search`: how cycles are found when `cycles` is None: `"orbits"` (default:
-      [`jaxfric.find_limit_cycles`][], shooting with an order-8 RK method, on
-      $(10^{-3} A_\text{stick}, A_\text{stick})$, then polished as above) or `"scan"` (a scan of
-      `n_scan` amplitudes of this module's own return map for sign changes of $P(A) - A$).
+    - `n_scan`: number of section amplitudes in the one vectorised scan for sign changes of
+      $P(A) - A$ on $(10^{-3} A_\text{stick}, A_\text{stick})$ (geometric near 0, then even).
+    - `cycles`: optional known cycle section amplitudes; each is re-polished (in a narrow
+      bracket) as a fixed point of the numerical return map used for the labels.
+    - `cycle_search`: `"scan"` (default: the scan above) or `"orbits"` (start from the cycles
+      of [`jaxfric.find_limit_cycles`][], the order-8 shooting, then polished as `cycles`).
+    - `memo`: reuse the attractors found before for the same oscillator values and settings
+      (in this process; the last 64 are kept; `clear_attractor_memo()` forgets them).
 
     **Returns:** an [`jaxfric.Attractors`][].
     """
+    if cycle_search not in ("orbits", "scan"):
+        raise ValueError(f"cycle_search must be 'orbits' or 'scan', got {cycle_search!r}")
+    if method not in ("fast", "brute"):
+        raise ValueError(f"method must be 'fast' or 'brute', got {method!r}")
+    key = _memo_key(osc, method, dt, t_max, n_scan, cycles, cycle_search) if memo else None
+    if key is not None and key in _MEMO:
+        _MEMO.move_to_end(key)
+        return _MEMO[key]
+    att = _find_attractors(osc, method, dt, t_max, n_scan, cycles, cycle_search)
+    if key is not None:
+        _MEMO[key] = att
+        while len(_MEMO) > _MEMO_SIZE:
+            _MEMO.popitem(last=False)
+    return att
+
+
+def _find_attractors(osc, method, dt, t_max, n_scan, cycles, cycle_search):
     dtype = jnp.result_type(osc.D)
     xs = float(osc.steady_state())
     V0 = float(osc.V0)
-    mu0 = float(osc.mu_static)
-    D = float(osc.D)
-    x_exit = mu0 - 2 * D * V0
+    x_exit = float(osc.stick_exit_state()[0])
     st = osc.linear_stability()
     k1 = float(st.extended_damping)
     fp_stable = bool(k1 > 0)
     a_big = 2.0 * (V0 + abs(x_exit - xs)) + 1.0
-    a_stick, touches = _find_a_stick(osc, dt, a_big)
+    a_stick, _ = _find_a_stick(osc, dt, a_big)
+    F = _residual_map(osc, dt)
 
-    if cycle_search not in ("orbits", "scan"):
-        raise ValueError(f"cycle_search must be 'orbits' or 'scan', got {cycle_search!r}")
     if cycles is None and cycle_search == "orbits":
-        from .._orbits import find_limit_cycles
-
         found = find_limit_cycles(
             osc, amplitudes=(1e-3 * a_stick, a_stick * (1 - 1e-6)), n=128, include_touching=False
         )
         cycles = [float(c.section_amplitude) for c in found]
-    # scan of g(A) = P(A) - A on (0, a_stick)
-    grid = a_stick * (np.arange(1, n_scan) / n_scan)
-    if cycles is None:
-        A1, _, stt = return_map_numeric(osc, grid, dt=dt)
-        ok = stt == 1
-        g = np.where(ok, A1 - grid, np.nan)
     brackets = []
     if cycles is not None:
         for c in np.atleast_1d(np.asarray(cycles, float)):
@@ -313,42 +378,54 @@ def find_attractors(
                 continue
             w = max(1e-6, 1e-3 * c)
             lo_, hi_ = max(c - w, 1e-12), min(c + w, a_stick * (1 - 1e-12))
-            gl = return_map_numeric(osc, [lo_, hi_], dt=dt)
-            gl = gl[0] - np.array([lo_, hi_])
+            gl = F(np.array([lo_, hi_]))
             if np.sign(gl[0]) != np.sign(gl[1]):
                 brackets.append((lo_, hi_, gl[0]))
     else:
-        for j in range(len(grid) - 1):
-            if ok[j] and ok[j + 1] and np.sign(g[j]) != np.sign(g[j + 1]) and g[j] != 0:
+        n_geo = max(2, n_scan // 6)
+        grid = a_stick * np.concatenate(
+            [
+                np.geomspace(1e-3, 1 / 64, n_geo, endpoint=False),
+                np.linspace(1 / 64, 1 - 1e-6, max(2, n_scan - 1 - n_geo)),
+            ]
+        )
+        g = F(grid)
+        ok = np.isfinite(g)
+        for j in sign_changes(grid, g, ok):
+            if g[j] != 0:
                 brackets.append((grid[j], grid[j + 1], g[j]))
+            else:
+                brackets.append((grid[j], grid[j], 0.0))
     if len(brackets) > MAX_CYCLES:
         raise ValueError(
             f"found {len(brackets)} sliding cycles; at most {MAX_CYCLES} are supported"
         )
-    roots = _bisect_cycles(osc, brackets, dt) if brackets else np.zeros(0)
-    roots = np.sort(roots)
-    # stability from the sign of g just below/above (robust), multiplier by central difference
-    cyc_info = []
-    for c in roots:
-        dA = max(1e-7, 1e-5 * c)
-        Ab, _, _ = return_map_numeric(osc, [c - dA, c + dA, c], dt=dt)
-        mult = (Ab[1] - Ab[0]) / (2 * dA)
-        cyc_info.append((c, mult))
-    # interval signs: representative at the midpoint of each interval
+    if brackets:
+        lo, hi, flo = (np.array([b[i] for b in brackets], float) for i in range(3))
+        roots = np.sort(polish_multisection(F, lo, hi, flo, lanes=_PAD - 1, rtol=1e-14))
+    else:
+        roots = np.zeros(0)
+    # multipliers by central differences, the residuals, and the interval signs (one
+    # representative at the midpoint of each interval), in one evaluation
     edges = np.concatenate([[0.0], roots, [a_stick]])
     mids = 0.5 * (edges[:-1] + edges[1:])
-    Am, _, stm = return_map_numeric(osc, mids, dt=dt)
-    grow = Am > mids
+    dA = np.maximum(1e-7, 1e-5 * roots)
+    pts = np.concatenate([roots - dA, roots + dA, roots, mids])
+    img, _, _ = return_map_numeric(osc, pts, dt=dt)
+    nr = len(roots)
+    mults = (img[nr : 2 * nr] - img[:nr]) / (2 * dA)
+    resid = np.abs(img[2 * nr : 3 * nr] - roots)
+    grow = img[3 * nr :] > mids
     # stability: stable iff the interval below grows and the one above decays
-    stable = [bool(grow[k] and not grow[k + 1]) for k in range(len(roots))]
+    stable = [bool(grow[k] and not grow[k + 1]) for k in range(nr)]
     labels = []
     kk = 0
     for s in stable:
         labels.append(SLIDING_CYCLE + kk if s else _CONTINUE)
         kk += int(s)
 
-    # stick-exit orbit (needs the interval table with the top interval = CONTINUE)
-    n_int = len(roots) + 1
+    # interval table with the top interval = CONTINUE until the stick-exit orbit's fate is known
+    n_int = nr + 1
     il = np.full(n_int, _CONTINUE, np.int32)
     for k in range(n_int):
         if not grow[k]:
@@ -359,88 +436,169 @@ def find_attractors(
         elif k < n_int - 1:
             il[k] = labels[k]
     # tolerances of the brute-force classifier
-    c_min = roots[0] if len(roots) else a_stick
+    c_min = roots[0] if nr else a_stick
     fp_tol = 0.25 * min(c_min, a_stick, 0.2)
     ctol = []
     for k, c in enumerate(roots):
-        below = edges[k]
-        above = edges[k + 2]
-        ctol.append(min(1e-3 * max(c, 1e-3), 0.1 * (c - below), 0.1 * (above - c)))
+        ctol.append(min(1e-3 * max(c, 1e-3), 0.1 * (c - edges[k]), 0.1 * (edges[k + 2] - c)))
     ctol = np.asarray(ctol, float)
 
-    pre = Attractors(
-        steady_state=np.array([xs, 0.0]),
-        steady_stable=fp_stable,
-        cycles=tuple(
-            SlidingCycle(
-                section_amplitude=float(c),
-                period=np.nan,
-                multiplier=float(m),
-                stable=s,
-                label=int(lab),
-                orbit=np.zeros((0, 2)),
-                velocity_amplitude=np.nan,
-            )
-            for (c, m), s, lab in zip(cyc_info, stable, labels)
-        ),
-        stick_slip=StickSlipOrbit(
-            exists=False,
-            period=np.nan,
-            stick_time=np.nan,
-            slip_time=np.nan,
-            return_xi=np.nan,
-            fate=STICK_SLIP,
-            orbit=np.zeros((0, 2)),
-            section_amplitude=np.nan,
-        ),
-        a_stick=float(a_stick),
-        interval_bounds=roots,
-        interval_labels=il,
-        fp_tol=float(fp_tol),
-        cycle_tol=ctol,
-        dt=float(dt),
-        t_max=float(t_max),
-        method=method,
-    )
-    tb = pre.tables(osc)
-    # fate of the stick-exit orbit: STICK_SLIP (returns to stick) or its other attractor
-    fate = int(_label_exit(osc, tb, jnp.asarray([x_exit], dtype), jnp.asarray([V0], dtype), method))
+    def make(cyc, ss):
+        return Attractors(
+            steady_state=np.array([xs, 0.0]),
+            steady_stable=fp_stable,
+            cycles=tuple(cyc),
+            stick_slip=ss,
+            a_stick=float(a_stick),
+            interval_bounds=roots,
+            interval_labels=il.copy(),
+            fp_tol=float(fp_tol),
+            cycle_tol=ctol,
+            dt=float(dt),
+            t_max=float(t_max),
+            method=method,
+        )
+
+    placeholder = _stick_slip_result(osc, None, False, STICK_SLIP, x_exit, V0)
+    pre_cycles = [
+        _cycle_result(xs, c, m, s, lab, r, None)
+        for c, m, s, lab, r in zip(roots, mults, stable, labels, resid)
+    ]
+    pre = make(pre_cycles, placeholder)
+    fate = None
+    if method == "fast":
+        fate = _exit_fate_fast(osc, dt, t_max, x_exit, V0, xs, a_stick, roots, il)
+    if fate is None:
+        # the labeller itself (brute method, or a case the section walk does not decide)
+        tb = pre.tables(osc)
+        fate = int(
+            _label_exit(osc, tb, jnp.asarray([x_exit], dtype), jnp.asarray([V0], dtype), method)
+        )
     exists = fate == STICK_SLIP
     if exists and grow[-1]:
         il[-1] = STICK_SLIP
     elif grow[-1]:
         il[-1] = _CONTINUE
-    # stick-slip orbit trace (for period and plots)
-    ss = _stick_slip_trace(osc, dt, x_exit, V0, exists, fate)
-    # cycle traces
-    cyc = []
-    for (c, m), s, lab in zip(cyc_info, stable, labels):
-        orbit, T, vamp = _cycle_trace(osc, dt, xs, c)
-        cyc.append(
-            SlidingCycle(
-                section_amplitude=float(c),
-                period=T,
-                multiplier=float(m),
-                stable=s,
-                label=int(lab),
-                orbit=orbit,
-                velocity_amplitude=vamp,
-            )
-        )
-    return Attractors(
-        steady_state=np.array([xs, 0.0]),
-        steady_stable=fp_stable,
-        cycles=tuple(cyc),
-        stick_slip=ss,
-        a_stick=float(a_stick),
-        interval_bounds=roots,
-        interval_labels=il,
-        fp_tol=float(fp_tol),
-        cycle_tol=ctol,
-        dt=float(dt),
-        t_max=float(t_max),
-        method=method,
+    # orbit traces (periods, plots): the stick-exit orbit and every cycle, one evaluation each
+    dt_tr = min(dt, 0.01)
+    tr_ss = _run(
+        osc, [x_exit], [V0], dt=dt_tr, t_cap=_TRACE_TIME, stop_section=False, stop_reverse=False
     )
+    ss = _stick_slip_result(osc, tr_ss, exists, fate, x_exit, V0)
+    cyc = []
+    if nr:
+        tr_c = _run(osc, xs + roots, np.zeros(nr), dt=dt_tr, t_cap=_TRACE_TIME)
+        for j in range(nr):
+            cyc.append(
+                _cycle_result(
+                    xs,
+                    roots[j],
+                    mults[j],
+                    stable[j],
+                    labels[j],
+                    resid[j],
+                    (tr_c["traces"][j], tr_c["status"][j], tr_c["t"][j]),
+                )
+            )
+    return make(cyc, ss)
+
+
+_TRACE_TIME = 60.0
+
+
+def _cycle_result(xs, c, mult, stable, label, resid, trace):
+    if trace is None:
+        orbit, T = np.zeros((0, 2)), np.nan
+    else:
+        rec, status, t_end = trace
+        orbit = rec[:, 1:]
+        T = float(t_end) if status == _SECTION else np.nan
+    v = orbit[:, 1] if len(orbit) else np.array([np.nan])
+    return LimitCycle(
+        section_amplitude=float(c),
+        velocity_amplitude=float(np.max(np.abs(v))),
+        velocity_max=float(np.max(v)),
+        velocity_min=float(np.min(v)),
+        period=T,
+        multiplier=float(mult),
+        stable=bool(stable),
+        touches_stick=False,
+        residual=float(resid),
+        section_state=np.array([xs + float(c), 0.0]),
+        result=int(ORBIT_RESULTS.success),
+        label=int(label),
+        orbit=orbit,
+    )
+
+
+def _stick_slip_result(osc, tr, exists, fate, x_exit, V0):
+    nan = np.nan
+    if tr is None:
+        orbit = np.zeros((0, 2))
+        A_e, stuck, nrev = nan, False, 0
+    else:
+        orbit = tr["traces"][0][:, 1:]
+        A_e = float(tr["A"][0]) if np.isfinite(tr["A"][0]) else nan
+        stuck = tr["status"][0] == _STUCK
+        nrev = int(tr["nrev"][0])
+    exists = bool(exists and stuck)
+    if exists:
+        x_hit = float(tr["xi"][0])
+        slip_time = float(tr["t"][0])
+        stick_time = (x_exit - x_hit) / V0
+        orbit = np.concatenate([orbit, [[x_hit, V0], [x_exit, V0]]])
+        period = slip_time + stick_time
+        result = ORBIT_RESULTS.success
+    else:
+        x_hit = slip_time = stick_time = period = nan
+        sliding = fate == STEADY_SLIDING or fate >= SLIDING_CYCLE
+        result = ORBIT_RESULTS.decayed if sliding else ORBIT_RESULTS.no_return
+    xi_o = orbit[:, 0] if len(orbit) else np.array([nan])
+    v_o = orbit[:, 1] if len(orbit) else np.array([nan])
+    return StickSlipCycle(
+        exists=exists,
+        period=period,
+        slip_time=slip_time,
+        stick_time=stick_time,
+        stick_position=x_hit,
+        exit_state=np.array([x_exit, V0]),
+        xi_min=float(np.min(xi_o)),
+        xi_max=float(np.max(xi_o)),
+        velocity_min=float(np.min(v_o)),
+        velocity_max=float(np.max(v_o)),
+        amplitude=float(np.max(np.abs(v_o))),
+        position_amplitude=0.5 * float(np.max(xi_o) - np.min(xi_o)),
+        n_reversals=nrev,
+        result=int(result),
+        fate=int(fate),
+        orbit=orbit,
+        section_amplitude=A_e,
+    )
+
+
+_FATE_STEPS = 16
+
+
+def _exit_fate_fast(osc, dt, t_max, x_exit, V0, xs, a_stick, roots, il):
+    """The fast labeller's label of the stick-exit orbit, by following it from section to
+    section: a stick gives `STICK_SLIP`, a landing below $A_\text{stick}$ the interval
+    table's label (unless it says keep integrating). `None` if undecided after a few
+    revolutions, on a reversal or at the horizon (the caller then runs the labeller)."""
+    xi, v, t = x_exit, V0, 0.0
+    for _ in range(_FATE_STEPS):
+        r = _run(osc, [xi], [v], dt=dt, t_cap=t_max - t)
+        st = r["status"][0]
+        if st == _STUCK:
+            return STICK_SLIP
+        if st != _SECTION:
+            return None
+        A = float(r["A"][0])
+        if A < a_stick:
+            k = int(np.searchsorted(roots, max(A, 0.0)))
+            if il[k] != _CONTINUE:
+                return int(il[k])
+        xi, v, t = xs + A, 0.0, t + float(r["t"][0])
+    return None
 
 
 @functools.partial(eqx.filter_jit)
@@ -453,51 +611,3 @@ def _label_exit(osc, tb, xi, v, method):
     # every stick means "returns to stick" here
     tb = eqx.tree_at(lambda t: t.stick_label, tb, jnp.asarray(STICK_SLIP, jnp.int32))
     return np.asarray(_label_exit_jit(osc, tb, xi, v, method))[0]
-
-
-_TRACE_STEPS = 6000
-
-
-def _cycle_trace(osc, dt, xs, c):
-    dt = min(dt, 0.01)
-    t, xi, v, sec, stuck, _ = _trace(osc, [xs + c, 0.0], 1.0, dt, _TRACE_STEPS)
-    if not sec.any():
-        return np.stack([xi, v], -1), np.nan, float(np.max(np.abs(v)))
-    j = int(np.argmax(sec))
-    orbit = np.concatenate([[[xs + c, 0.0]], np.stack([xi[: j + 1], v[: j + 1]], -1)])
-    return orbit, float(t[j]), float(np.max(np.abs(orbit[:, 1])))
-
-
-def _stick_slip_trace(osc, dt, x_exit, V0, exists, fate):
-    dt = min(dt, 0.01)
-    t, xi, v, sec, stuck, sxi = _trace(osc, [x_exit, V0], 1.0, dt, _TRACE_STEPS)
-    A_e = float(xi[np.argmax(sec)] - float(osc.steady_state())) if sec.any() else np.nan
-    if not (exists and stuck.any()):
-        orbit = np.stack([xi, v], -1)
-        return StickSlipOrbit(
-            exists=False,
-            period=np.nan,
-            stick_time=np.nan,
-            slip_time=np.nan,
-            return_xi=np.nan,
-            fate=int(fate),
-            orbit=np.concatenate([[[x_exit, V0]], orbit]),
-            section_amplitude=A_e,
-        )
-    j = int(np.argmax(stuck))
-    x_hit = float(sxi[j])
-    stick_time = (x_exit - x_hit) / V0
-    slip_time = float(t[j]) - stick_time  # t[j] includes the analytic stick phase
-    orbit = np.concatenate(
-        [[[x_exit, V0]], np.stack([xi[:j], v[:j]], -1), [[x_hit, V0], [x_exit, V0]]]
-    )
-    return StickSlipOrbit(
-        exists=True,
-        period=slip_time + stick_time,
-        stick_time=stick_time,
-        slip_time=slip_time,
-        return_xi=x_hit,
-        fate=STICK_SLIP,
-        orbit=orbit,
-        section_amplitude=A_e,
-    )

@@ -16,6 +16,7 @@ from .._checks import check_positive, check_range
 from .._oscillator import BeltOscillator
 from ._results import LimitCycle, ORBIT_RESULTS, ReturnMap
 from ._return_map import _return_map_impl, return_map
+from ._search import polish_newton, sign_changes
 from ._stepping import _default_dt, _dtype, _max_steps, _traced
 
 
@@ -57,30 +58,16 @@ def _newton_cycles(osc, A0, dt, max_steps, solver, rtol, atol, max_newton):
 
 
 def _bracketed_newton(osc, a, b, fa, dt, max_time, solver, rtol, atol, max_iter=40):
-    """Vectorised safeguarded Newton on $P(A) - A$ inside brackets `[a, b]` (numpy arrays):
-    a Newton step leaving the bracket is replaced by bisection, and the bracket shrinks with the
-    sign of the residual. Uses only the derivative return map (one compiled function)."""
-    x = 0.5 * (a + b)
-    sa = np.sign(fa)
-    for _ in range(max_iter):
+    """Safeguarded Newton on $P(A) - A$ inside brackets `[a, b]` (the shared search's
+    `polish_newton`), on the derivative return map only (one compiled function)."""
+
+    def evaluate(x):
         rm = return_map(
             osc, jnp.asarray(x), dt=dt, max_time=max_time, solver=solver, derivative=True
         )
-        F = np.asarray(rm.image) - x
-        dF = np.asarray(rm.derivative) - 1.0
-        F = np.where(np.isfinite(F), F, np.nan)
-        left = np.sign(F) == sa
-        a = np.where(left, x, a)
-        b = np.where(left, b, x)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xn = x - F / dF
-        inside = np.isfinite(xn) & (xn > np.minimum(a, b)) & (xn < np.maximum(a, b))
-        xn = np.where(inside, xn, 0.5 * (a + b))
-        xn = np.where(F == 0, x, xn)
-        step = np.abs(xn - x)
-        x = xn
-        if np.all(step <= rtol * np.abs(x) + atol):
-            break
+        return np.asarray(rm.image) - x, np.asarray(rm.derivative) - 1.0
+
+    x = polish_newton(evaluate, a, b, fa, rtol=rtol, atol=atol, max_iter=max_iter)
     rm = return_map(osc, jnp.asarray(x), dt=dt, max_time=max_time, solver=solver, derivative=True)
     return _cycle_from_map(osc, rm)
 
@@ -183,12 +170,7 @@ def find_limit_cycles(
     )
     F = np.asarray(rm.image) - grid
     okg = np.asarray(rm.result) == ORBIT_RESULTS.success
-    idx = [
-        i
-        for i in range(len(grid) - 1)
-        if okg[i] and okg[i + 1] and (F[i] == 0 or np.sign(F[i]) != np.sign(F[i + 1]))
-    ]
-    idx = [i for i in idx if not (F[i + 1] == 0 and i + 1 in idx)]
+    idx = sign_changes(grid, F, okg)
     if not idx:
         return ()
     # pad the brackets to the grid size, so the compiled return map is reused

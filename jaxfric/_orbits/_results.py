@@ -85,6 +85,14 @@ class LimitCycle(eqx.Module):
     - `residual`: $|P(A^*) - A^*|$.
     - `section_state`: the state $(\xi_S + A^*, 0)$ on the cycle.
     - `result`: `ORBIT_RESULTS` code of the final return-map evaluation (0 = ok).
+    - `label`: the basin label of the cycle when it comes from [`jaxfric.find_attractors`][]
+      (`SLIDING_CYCLE + k` for the k-th stable cycle, -2 for an unstable one); else `None`.
+    - `orbit`: `(n, 2)` states $(\xi, \xi')$ over one period (for plots and the basin
+      boundary) when it comes from [`jaxfric.find_attractors`][]; else `None`.
+
+    The same type describes the cycles of [`jaxfric.find_limit_cycles`][] (array fields) and
+    the cycles of [`jaxfric.Attractors`][] (Python scalars, computed on the basin labeller's
+    own numerical map); `jaxfric.SlidingCycle` is a deprecated alias of this class.
     """
 
     section_amplitude: Array
@@ -98,6 +106,8 @@ class LimitCycle(eqx.Module):
     residual: Array
     section_state: Array
     result: Array
+    label: int | None = None
+    orbit: Array | None = None
 
 
 # ----------------------------------------------------------------------------- stick-slip
@@ -122,6 +132,15 @@ class StickSlipCycle(eqx.Module):
     - `n_reversals`: number of slip reversals ($w = 0$ without sticking) on the way.
     - `result`: [`jaxfric.ORBIT_RESULTS`][] code: `success` (sticks again), `decayed`,
       `no_return` (horizon `max_time` reached), `nonfinite`.
+    - `section_amplitude`: $\xi - \xi_S$ at the exit orbit's first crossing of $\Sigma$ (from
+      [`jaxfric.find_attractors`][]; `None` otherwise).
+    - `fate`: (basins) the label of every trajectory that sticks: `STICK_SLIP` if the cycle
+      exists, else the attractor the exit orbit goes to; `None` outside the basins.
+    - `orbit`: (basins) `(n, 2)` states of the exit orbit for plots, including the stick
+      segment; `None` outside the basins.
+
+    `jaxfric.StickSlipOrbit` is a deprecated alias of this class (`return_xi` is
+    `stick_position`).
     """
 
     exists: Array
@@ -138,6 +157,15 @@ class StickSlipCycle(eqx.Module):
     position_amplitude: Array
     n_reversals: Array
     result: Array
+    fate: int | None = None
+    orbit: Array | None = None
+    section_amplitude: Array | None = None
+
+    @property
+    def return_xi(self) -> Array:
+        """Where the orbit sticks again (`stick_position`; the name of the old
+        `StickSlipOrbit`)."""
+        return self.stick_position
 
 
 class CycleBranch(eqx.Module):
