@@ -397,7 +397,7 @@ def test_two_devices_equal_one():
 
 
 def test_no_recompile_when_parameters_change(monkeypatch):
-    import jaxfric._integrate as integ
+    import jaxfric._integrate._simulate as integ
 
     counted = eqx.debug.assert_max_traces(integ._solve_lanes, max_traces=1)
     monkeypatch.setattr(integ, "_solve_lanes", counted)

@@ -1,0 +1,572 @@
+r"""`simulate`: the batched solver over the lanes (chunks, devices, save times), and the
+generic lane loops `lane_step` / `run_lanes` every caller builds on."""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import equinox as eqx
+import equinox.internal as eqxi
+import jax
+import jax.lax as lax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike
+
+from .._checks import is_concrete
+from .._oscillator import BeltOscillator, check_state
+from ._base import AbstractSwitch
+from ._exact import ExactSwitch
+from ._lanes import _cast_osc, init_lanes, LaneState, RESULTS, STOP_NONE
+from ._smooth import SmoothSwitch
+from ._tableau import ButcherTableau, get_solver
+
+
+def make_switch(
+    switch: str | AbstractSwitch = "exact",
+    *,
+    solver: str | ButcherTableau = "rk4",
+    eps: ArrayLike = 1e-4,
+    max_event_iterations: int = 16,
+    stop_at_section: bool = False,
+    stop_at_stick: bool = False,
+    grazing: bool = True,
+) -> AbstractSwitch:
+    """The switch object for `"exact"` ([`ExactSwitch`][]) or `"smooth"` ([`SmoothSwitch`][]);
+    an [`AbstractSwitch`][] passes through. The stop conditions need the exact switch."""
+    if isinstance(switch, AbstractSwitch):
+        return switch
+    tab = get_solver(solver)
+    if switch == "exact":
+        return ExactSwitch(
+            tab=tab,
+            max_event_iterations=int(max_event_iterations),
+            stop_at_section=bool(stop_at_section),
+            stop_at_stick=bool(stop_at_stick),
+            grazing=bool(grazing),
+        )
+    if switch == "smooth":
+        if stop_at_section or stop_at_stick:
+            raise ValueError("stop_at_section / stop_at_stick need switch='exact'")
+        return SmoothSwitch(tab=tab, eps=jnp.asarray(eps))
+    raise ValueError(f"switch must be 'exact' or 'smooth', got {switch!r}")
+
+
+def _prepare(osc, sw: AbstractSwitch, state: LaneState, t_stop, dt):
+    dtype = state.t.dtype
+    osc = _cast_osc(osc, dtype)  # (a float64 oscillator must not promote float32 lanes)
+    if isinstance(sw, SmoothSwitch):
+        sw = SmoothSwitch(tab=sw.tab, eps=jnp.asarray(sw.eps, dtype))
+    t_stop = jnp.broadcast_to(jnp.asarray(t_stop, dtype), state.t.shape)
+    return osc, sw, t_stop, jnp.asarray(dt, dtype)
+
+
+def lane_step(
+    osc: BeltOscillator,
+    state: LaneState,
+    t_stop: ArrayLike,
+    *,
+    dt: ArrayLike = 0.01,
+    switch: str | AbstractSwitch = "exact",
+    eps: ArrayLike = 1e-4,
+    solver: str | ButcherTableau = "rk4",
+    max_event_iterations: int = 16,
+    stop_at_section: bool = False,
+    stop_at_stick: bool = False,
+    grazing: bool = True,
+) -> tuple[LaneState, Array]:
+    r"""Advance every lane of a [`jaxfric.LaneState`][] by one iteration towards `t_stop`.
+
+    Each lane takes one step of length `min(dt, t_stop - t)` (an exact-switch lane may instead
+    spend the iteration locating an event, or take a sub-step up to an event). A lane reaches
+    `t_stop` exactly (its clock is set to `t_stop` on the truncated step); lanes already at
+    `t_stop`, stopped at an event (`state.stop != 0`) or with a non-success result do not
+    change. Loop `while jnp.any(active)` (and your own stop conditions), e.g. inside
+    `equinox.internal.while_loop`, or use [`run_lanes`][].
+
+    **Arguments:**
+
+    - `osc`: the oscillator (its floating-point arrays are cast to the lanes' dtype).
+    - `state`: from [`jaxfric.init_lanes`][] or a previous `lane_step`.
+    - `t_stop`: per-lane (or scalar) time to advance towards.
+    - `dt`, `switch`, `eps`, `solver`: as [`jaxfric.simulate`][] (`switch` may also be an
+      [`AbstractSwitch`][] from [`make_switch`][]).
+    - `max_event_iterations`: cap on the Newton iterations for one event.
+    - `stop_at_section`, `stop_at_stick`: stop a lane at its first crossing of the section
+      `xi' = 0, xi > xi_S` (located inside the step; the lane's `t`, `xi` are the crossing,
+      `v = 0`, `stop = STOP_SECTION`) or where it first sticks (`stop = STOP_STICK`).
+    - `grazing`: detect touches of `w = 0` that begin and end inside one step.
+
+    **Returns:** `(new_state, moved)`, `moved` marking the lanes whose clock advanced.
+    """
+    sw = make_switch(
+        switch,
+        solver=solver,
+        eps=eps,
+        max_event_iterations=max_event_iterations,
+        stop_at_section=stop_at_section,
+        stop_at_stick=stop_at_stick,
+        grazing=grazing,
+    )
+    osc, sw, t_stop, dt = _prepare(osc, sw, state, t_stop, dt)
+    return sw.step(osc, state, t_stop, dt)
+
+
+def active_lanes(state: LaneState, t_stop: ArrayLike) -> Array:
+    """The lanes that still move towards `t_stop`: success, not stopped, `t < t_stop`."""
+    return (state.result == RESULTS.success) & (state.stop == STOP_NONE) & (state.t < t_stop)
+
+
+def run_lanes(
+    osc: BeltOscillator,
+    state: LaneState,
+    t_stop: ArrayLike,
+    *,
+    dt: ArrayLike = 0.01,
+    switch: str | AbstractSwitch = "exact",
+    eps: ArrayLike = 1e-4,
+    solver: str | ButcherTableau = "rk4",
+    max_event_iterations: int = 16,
+    stop_at_section: bool = False,
+    stop_at_stick: bool = False,
+    grazing: bool = True,
+    max_steps: int | None = None,
+    kind: str = "lax",
+) -> LaneState:
+    r"""Run [`lane_step`][] until every lane is at `t_stop`, stopped at an event or failed
+    (traceable: call it under `jax.jit`; differentiable: `kind="lax"` for forward mode,
+    `jax.jvp`/`jax.jacfwd`, or `"checkpointed"` with a static `max_steps` for reverse mode).
+
+    `max_steps` caps the loop iterations (`None`: no cap for `kind="lax"`). The located events
+    carry implicit-function-theorem derivatives, so e.g. `jax.jacfwd` of the section
+    amplitude `run_lanes(..., stop_at_section=True).xi` w.r.t. the initial state or the
+    oscillator's parameters is the derivative of the discrete return map.
+
+    **Returns:** the final [`jaxfric.LaneState`][].
+    """
+    sw = make_switch(
+        switch,
+        solver=solver,
+        eps=eps,
+        max_event_iterations=max_event_iterations,
+        stop_at_section=stop_at_section,
+        stop_at_stick=stop_at_stick,
+        grazing=grazing,
+    )
+    osc, sw, t_stop, dt = _prepare(osc, sw, state, t_stop, dt)
+
+    def cond(c):
+        return jnp.any(active_lanes(c[0], t_stop))
+
+    def body(c):
+        st, pr = c
+        st2, _ = sw.accept(osc, st, pr, t_stop)
+        return st2, sw.propose(osc, st2, t_stop, dt)
+
+    init = (state, sw.propose(osc, state, t_stop, dt))
+    if kind == "lax" and max_steps is None:
+        st, _ = lax.while_loop(cond, body, init)
+    else:
+        if max_steps is None:
+            raise ValueError(f"kind={kind!r} needs a static max_steps")
+        st, _ = eqxi.while_loop(cond, body, init, max_steps=int(max_steps), kind=kind)
+    return st
+
+
+# ====================================================================== saving / solution
+class SaveAt(eqx.Module):
+    """What [`jaxfric.simulate`][] saves.
+
+    **Arguments:**
+
+    - `t1`: save the final state (always available as `Solution.y1`; with `ts=None` it is also
+      `Solution.ys[..., 0, :]`).
+    - `ts`: optional 1-D array of save times in `[t0, t1]`, non-decreasing, the same for every
+      trajectory; every lane hits them exactly (steps are truncated there).
+    """
+
+    t1: bool = eqx.field(static=True, default=True)
+    ts: Array | None = None
+
+
+class Solution(eqx.Module):
+    """The result of [`jaxfric.simulate`][] (dimensionless units).
+
+    **Fields** (batch shape `...` is that of `y0[..., 2]`):
+
+    - `ts`: `(n_save,)` save times (`[t1]` when saving only the final state).
+    - `ys`: `(..., n_save, 2)` states `(xi, xi')` at `ts`.
+    - `modes`: `(..., n_save)` int8 modes at `ts` ([`jaxfric.SLIP_FORWARD`][] = 1,
+      [`jaxfric.STICK`][] = 0, [`jaxfric.SLIP_BACKWARD`][] = -1).
+    - `y1`: `(..., 2)` final state; `mode1`: `(...,)` final mode.
+    - `first_stick_time`: `(...,)` time of the first stick (`inf` if never; `t0` if starting in
+      stick). For the smoothed switch: the first step end inside the band `|w| < eps`.
+    - `n_sticks`: `(...,)` number of stick phases (band entries for the smoothed switch).
+    - `n_steps`: `(...,)` accepted steps (stick phases and event sub-steps included).
+    - `result`: `(...,)` int32 [`jaxfric.RESULTS`][] codes.
+    - `t0`, `t1`: the time span.
+    """
+
+    ts: Array
+    ys: Array
+    modes: Array
+    y1: Array
+    mode1: Array
+    first_stick_time: Array
+    n_sticks: Array
+    n_steps: Array
+    result: Array
+    t0: Array
+    t1: Array
+
+    @property
+    def success(self) -> Array:
+        """Boolean array: `result == RESULTS.success`."""
+        return self.result == RESULTS.success
+
+    def physical_ts(self, osc: BeltOscillator) -> Array:
+        """Save times in seconds (needs an oscillator built by `from_physical`)."""
+        return osc.to_physical_time(self.ts)
+
+    def physical_ys(self, osc: BeltOscillator) -> Array:
+        """Saved states as `(x [m], x' [m/s])`."""
+        return osc.to_physical_state(self.ys)
+
+    def to_physical(self, osc: BeltOscillator) -> Solution:
+        """A copy with times in seconds and states in `(m, m/s)`."""
+        return eqx.tree_at(
+            lambda s: (s.ts, s.ys, s.y1, s.first_stick_time, s.t0, s.t1),
+            self,
+            (
+                osc.to_physical_time(self.ts),
+                osc.to_physical_state(self.ys),
+                osc.to_physical_state(self.y1),
+                osc.to_physical_time(self.first_stick_time),
+                osc.to_physical_time(self.t0),
+                osc.to_physical_time(self.t1),
+            ),
+        )
+
+
+class _Config(NamedTuple):
+    switch: str
+    tab: ButcherTableau
+    n_save: int
+    save_ts: bool
+    max_steps: int
+    kind: str
+    max_event_iterations: int
+    grazing: bool = True
+
+
+def _solve_lanes(osc, xi0, v0, t0, t1, dt, ts, eps, config: _Config):
+    """Integrate 1-D lane arrays; returns a dict of per-lane outputs."""
+    dtype = xi0.dtype
+    n = xi0.shape[0]
+    st = init_lanes(osc, xi0, v0, t0, switch=config.switch, eps=eps)
+    n_save = config.n_save
+    if config.save_ts:
+        xs = jnp.zeros((n, n_save), dtype)
+        vs = jnp.zeros((n, n_save), dtype)
+        ms = jnp.zeros((n, n_save), jnp.int8)
+    else:
+        xs = vs = ms = None
+    k = jnp.zeros((n,), jnp.int32)
+    lanes = jnp.arange(n)
+
+    def save(carry_saves, st, k, moved_or_start):
+        xs, vs, ms = carry_saves
+        ts_k = ts[jnp.minimum(k, n_save - 1)]
+        hit = moved_or_start & (k < n_save) & (st.t >= ts_k)
+        idx = jnp.where(hit, k, n_save)  # out of bounds -> dropped
+        xs = xs.at[lanes, idx].set(st.xi, mode="drop")
+        vs = vs.at[lanes, idx].set(st.v, mode="drop")
+        ms = ms.at[lanes, idx].set(st.mode.astype(jnp.int8), mode="drop")
+        return (xs, vs, ms), k + hit.astype(jnp.int32)
+
+    def target(st, k):
+        if config.save_ts:
+            ts_k = ts[jnp.minimum(k, n_save - 1)]
+            return jnp.where(k < n_save, jnp.minimum(ts_k, t1), t1)
+        return jnp.broadcast_to(t1, st.t.shape)
+
+    def cond(carry):
+        st, k = carry[:2]
+        pending = st.t < t1
+        if config.save_ts:
+            pending = pending | (k < n_save)
+        return jnp.any(pending & (st.result == RESULTS.success))
+
+    sw = make_switch(
+        config.switch,
+        solver=config.tab,
+        eps=eps,
+        max_event_iterations=config.max_event_iterations,
+        grazing=config.grazing,
+    )
+
+    def body(carry):
+        st, k, saves, pr = carry
+        tt = target(st, k)
+        st2, _ = sw.accept(osc, st, pr, tt)
+        if config.save_ts:
+            saves, k = save(saves, st2, k, st2.result == RESULTS.success)
+        # the next iteration's RK proposal, carried (see _exact_accept)
+        return st2, k, saves, propose(st2, target(st2, k))
+
+    def propose(st, tt):
+        return sw.propose(osc, st, tt, dt)
+
+    init = (st, k, (xs, vs, ms), propose(st, target(st, k)))
+    st, k, saves, _ = eqxi.while_loop(
+        cond, body, init, max_steps=config.max_steps, kind=config.kind
+    )
+    pending = st.t < t1
+    if config.save_ts:
+        pending = pending | (k < n_save)
+    result = jnp.where(
+        (st.result == RESULTS.success) & pending, RESULTS.max_steps_reached, st.result
+    )
+    out = dict(
+        xi1=st.xi,
+        v1=st.v,
+        mode1=st.mode.astype(jnp.int8),
+        first_stick_time=st.first_stick_time,
+        n_sticks=st.n_sticks,
+        n_steps=st.n_steps,
+        result=result.astype(jnp.int32),
+    )
+    if config.save_ts:
+        out["xs"], out["vs"], out["ms"] = saves
+    return out
+
+
+@eqx.filter_jit
+def _solve_chunk(osc, xi0, v0, t0, t1, dt, ts, eps, config: _Config, n_devices: int):
+    if n_devices == 1:
+        return _solve_lanes(osc, xi0, v0, t0, t1, dt, ts, eps, config)
+    from jax.sharding import Mesh, PartitionSpec as P
+
+    mesh = Mesh(np.array(jax.devices()[:n_devices]), ("lanes",))
+    f = jax.shard_map(
+        lambda o, x, v, a, b, c, d, e: _solve_lanes(o, x, v, a, b, c, d, e, config),
+        mesh=mesh,
+        in_specs=(P(), P("lanes"), P("lanes"), P(), P(), P(), P(), P()),
+        out_specs=P("lanes"),
+        check_vma=False,
+    )
+    return f(osc, xi0, v0, t0, t1, dt, ts, eps)
+
+
+def _float_dtype(y0, osc):
+    y0 = jnp.asarray(y0)
+    if jnp.issubdtype(y0.dtype, jnp.floating):
+        return y0.dtype
+    leaves = [x for x in jax.tree.leaves(osc) if eqx.is_array(x)]
+    return jnp.result_type(*leaves, float) if leaves else jnp.result_type(float)
+
+
+def _default_max_steps(t0, t1, dt, n_save, switch):
+    n = math.ceil((t1 - t0) / dt)
+    if switch == "smooth":
+        m = n + n_save + 16
+    else:
+        m = 2 * n + 4 * n_save + 1024
+    # round up to a power of two so that nearby spans share a compilation
+    return int(2 ** math.ceil(math.log2(max(m, 16))))
+
+
+def simulate(
+    osc: BeltOscillator,
+    y0: ArrayLike,
+    t1: ArrayLike,
+    *,
+    dt: ArrayLike = 0.01,
+    t0: ArrayLike = 0.0,
+    switch: str = "exact",
+    eps: ArrayLike = 1e-4,
+    solver: str | ButcherTableau = "rk4",
+    saveat: SaveAt | None = None,
+    chunk_size: int | None = None,
+    max_steps: int | None = None,
+    kind: str = "checkpointed",
+    devices: int | None = None,
+    max_event_iterations: int = 16,
+    throw: bool = False,
+) -> Solution:
+    r"""Integrate the mass-on-a-belt oscillator for a batch of initial states.
+
+    Solves eqs. (10)-(11), $\xi'' + 2 D \xi' + \xi = \operatorname{sign}(w)\,\mu(|w|)$,
+    $w = V_0 - \xi'$, with fixed-step explicit Runge-Kutta on per-trajectory clocks (see the
+    module docstring for the algorithm).
+
+    **Arguments:**
+
+    - `osc`: the dimensionless [`jaxfric.BeltOscillator`][] (a pytree of arrays: changing only
+      parameter values does not recompile).
+    - `y0`: initial states, shape `(..., 2)` = `(xi, xi')`; any batch shape. The computation runs
+      in `y0`'s floating dtype (float32 or float64; the oscillator is cast to it).
+    - `t1`: final time (dimensionless, > `t0`).
+    - `dt`: step length (> 0). For the smoothed switch `dt` must resolve the band: the smoothed
+      system is stiff, with a friction slope of order `mu(0)/eps` inside `|w| < eps`, so explicit
+      RK needs roughly `dt < eps / mu(0)` there to be stable.
+    - `t0`: initial time.
+    - `switch`: `"exact"` (default; Filippov stick/slip with located events, analytic stick) or
+      `"smooth"` (`sign(w)` replaced by the C^1 cubic regularisation of width `eps`,
+      [`jaxfric.smooth_sign`][]; differentiable everywhere, approximate).
+    - `eps`: width of the smoothed switch.
+    - `solver`: `"rk4"` (classical, order 4) or `"dp5"` (Dormand-Prince 5 used with a fixed step,
+      order 5), or a [`jaxfric.ButcherTableau`][].
+    - `saveat`: a [`jaxfric.SaveAt`][]; default: only the final state.
+    - `chunk_size`: trajectories per chunk (default `65536`); larger batches are processed chunk
+      by chunk (memory bounded by one chunk), each chunk sharded over the devices.
+    - `max_steps`: cap on loop iterations per chunk (default: about twice the number of steps,
+      plus room for events); lanes that do not reach `t1` get `RESULTS.max_steps_reached`.
+    - `kind`: loop kind of `equinox.internal.while_loop`: `"checkpointed"` (default; supports
+      reverse-mode `jax.grad`) or `"lax"` (supports forward-mode `jax.jvp`/`jax.jacfwd`).
+    - `devices`: number of `jax.devices()` to shard over (default: all).
+    - `max_event_iterations`: cap on Newton iterations per event.
+    - `throw`: raise a `RuntimeError` (outside jit) if any trajectory failed.
+
+    **Returns:** a [`jaxfric.Solution`][].
+
+    !!! example
+
+        ```python
+        osc = jf.BeltOscillator.paper_example(D=0.03)
+        sol = jf.simulate(osc, jnp.array([[0.3, 0.0], [0.35, 0.1]]), 300.0)
+        sol.y1, sol.first_stick_time, sol.n_sticks
+        ```
+    """
+    if not isinstance(osc, BeltOscillator):
+        raise TypeError(f"osc must be a jaxfric.BeltOscillator, got {type(osc).__name__}")
+    if switch not in ("exact", "smooth"):
+        raise ValueError(f"switch must be 'exact' or 'smooth', got {switch!r}")
+    if kind not in ("checkpointed", "lax", "bounded"):
+        raise ValueError(f"kind must be 'checkpointed', 'lax' or 'bounded', got {kind!r}")
+    tab = get_solver(solver)
+    check_state(y0, "y0")
+    saveat = SaveAt() if saveat is None else saveat
+    if not isinstance(saveat, SaveAt):
+        raise TypeError("saveat must be a jaxfric.SaveAt")
+    concrete = all(is_concrete(x) for x in (t0, t1, dt))
+    if not concrete:
+        raise ValueError("t0, t1 and dt must be concrete (not traced) values")
+    t0f, t1f, dtf = (float(np.asarray(x)) for x in (t0, t1, dt))
+    for name, val in (("t0", t0f), ("t1", t1f), ("dt", dtf)):
+        if not np.isfinite(val):
+            raise ValueError(f"{name} must be finite, got {val}")
+    if not t1f > t0f:
+        raise ValueError(f"t1 must be > t0, got t0 = {t0f:g}, t1 = {t1f:g}")
+    if not dtf > 0:
+        raise ValueError(f"dt must be > 0, got {dtf:g}")
+    if switch == "smooth" and is_concrete(eps) and not float(np.asarray(eps)) > 0:
+        raise ValueError(f"eps must be > 0 for the smoothed switch, got {float(np.asarray(eps)):g}")
+    if chunk_size is not None and (int(chunk_size) != chunk_size or chunk_size < 1):
+        raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+    if max_steps is not None and (int(max_steps) != max_steps or max_steps < 1):
+        raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
+
+    dtype = _float_dtype(y0, osc)
+    osc = _cast_osc(osc, dtype)
+    y0 = jnp.asarray(y0, dtype)
+    batch_shape = y0.shape[:-1]
+    flat = y0.reshape(-1, 2)
+    n = flat.shape[0]
+
+    if saveat.ts is not None:
+        ts = jnp.asarray(saveat.ts, dtype)
+        if ts.ndim != 1 or ts.shape[0] == 0:
+            raise ValueError(f"SaveAt.ts must be a non-empty 1-D array, got shape {ts.shape}")
+        if is_concrete(ts):
+            tsn = np.asarray(ts)
+            if not np.all(np.isfinite(tsn)):
+                raise ValueError("SaveAt.ts must be finite")
+            if np.any(np.diff(tsn) < 0):
+                raise ValueError("SaveAt.ts must be non-decreasing")
+            if tsn[0] < t0f or tsn[-1] > t1f:
+                raise ValueError(
+                    f"SaveAt.ts must lie in [t0, t1] = [{t0f:g}, {t1f:g}], got "
+                    f"[{tsn[0]:g}, {tsn[-1]:g}]"
+                )
+        save_ts = True
+    else:
+        ts = jnp.asarray([t1f], dtype)
+        save_ts = False
+    n_save = int(ts.shape[0])
+
+    if max_steps is None:
+        max_steps = _default_max_steps(t0f, t1f, dtf, n_save if save_ts else 0, switch)
+    n_dev_avail = len(jax.devices())
+    n_dev = n_dev_avail if devices is None else int(devices)
+    if not 1 <= n_dev <= n_dev_avail:
+        raise ValueError(f"devices must be in [1, {n_dev_avail}], got {devices!r}")
+    config = _Config(
+        switch=switch,
+        tab=tab,
+        n_save=n_save,
+        save_ts=save_ts,
+        max_steps=int(max_steps),
+        kind=kind,
+        max_event_iterations=int(max_event_iterations),
+    )
+    chunk = 65536 if chunk_size is None else int(chunk_size)
+    chunk = min(chunk, n)
+    chunk = -(-chunk // n_dev) * n_dev  # multiple of the device count
+    t0a = jnp.asarray(t0f, dtype)
+    t1a = jnp.asarray(t1f, dtype)
+    dta = jnp.asarray(dtf, dtype)
+    epsa = jnp.asarray(eps, dtype)
+
+    outs = []
+    for start in range(0, n, chunk):
+        part = flat[start : start + chunk]
+        m = part.shape[0]
+        if m < chunk:
+            pad = jnp.broadcast_to(flat[:1], (chunk - m, 2))
+            part = jnp.concatenate([part, pad], axis=0)
+        o = _solve_chunk(osc, part[:, 0], part[:, 1], t0a, t1a, dta, ts, epsa, config, n_dev)
+        if m < chunk:
+            o = jax.tree.map(lambda x: x[:m], o)
+        outs.append(o)
+    if len(outs) == 1:
+        out = outs[0]
+    else:
+        out = jax.tree.map(lambda *xs: jnp.concatenate(xs, axis=0), *outs)
+
+    y1 = jnp.stack([out["xi1"], out["v1"]], axis=-1)
+    if save_ts:
+        ys = jnp.stack([out["xs"], out["vs"]], axis=-1)
+        modes = out["ms"]
+    else:
+        ys = y1[:, None, :]
+        modes = out["mode1"][:, None]
+    sol = Solution(
+        ts=ts,
+        ys=ys.reshape(*batch_shape, n_save, 2),
+        modes=modes.reshape(*batch_shape, n_save),
+        y1=y1.reshape(*batch_shape, 2),
+        mode1=out["mode1"].reshape(batch_shape),
+        first_stick_time=out["first_stick_time"].reshape(batch_shape),
+        n_sticks=out["n_sticks"].reshape(batch_shape),
+        n_steps=out["n_steps"].reshape(batch_shape),
+        result=out["result"].reshape(batch_shape),
+        t0=t0a,
+        t1=t1a,
+    )
+    if throw:
+        res = sol.result
+        if is_concrete(res):
+            bad = np.asarray(res).ravel()
+            bad = bad[bad != RESULTS.success]
+            if bad.size:
+                raise RuntimeError(
+                    f"simulate: {bad.size} trajectory(ies) failed; first: "
+                    f"{RESULTS.message(int(bad[0]))} (code {int(bad[0])})"
+                )
+        else:
+            sol = eqx.error_if(
+                sol, jnp.any(res != RESULTS.success), "simulate: a trajectory failed"
+            )
+    return sol

@@ -1,0 +1,113 @@
+"""Explicit Runge-Kutta tableaus (static, hashable) and the structure-of-arrays RK step."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import diffrax
+import numpy as np
+
+
+class ButcherTableau(NamedTuple):
+    r"""An explicit Runge-Kutta scheme (static structure, hashable).
+
+    **Fields:** `name`, `order`, `c` (nodes), `a` (lower-triangular rows, `a[i]` has `i`
+    entries), `b` (weights). If the last stage is evaluated at the step end with weights `b`
+    (first same as last, FSAL) the step-end derivative is taken from it.
+    """
+
+    name: str
+    order: int
+    c: tuple
+    a: tuple
+    b: tuple
+
+    @property
+    def fsal(self) -> bool:
+        """Whether the last stage is the solution (first same as last): its derivative is
+        reused as the first stage of the next step."""
+        return self.c[-1] == 1.0 and tuple(self.a[-1]) == tuple(self.b[:-1]) and self.b[-1] == 0.0
+
+
+RK4 = ButcherTableau(
+    name="rk4",
+    order=4,
+    c=(0.0, 0.5, 0.5, 1.0),
+    a=((), (0.5,), (0.0, 0.5), (0.0, 0.0, 1.0)),
+    b=(1 / 6, 1 / 3, 1 / 3, 1 / 6),
+)
+
+DP5 = ButcherTableau(
+    name="dp5",
+    order=5,
+    c=(0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0),
+    a=(
+        (),
+        (1 / 5,),
+        (3 / 40, 9 / 40),
+        (44 / 45, -56 / 15, 32 / 9),
+        (19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729),
+        (9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656),
+        (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84),
+    ),
+    b=(35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0.0),
+)
+
+
+
+def _from_diffrax(name: str, order: int, diffrax_tableau) -> ButcherTableau:
+    """A diffrax tableau (`c` without the leading 0, `a_lower` rows, `b_sol`) as a
+    ButcherTableau with Python floats; trailing stages of zero weight that are not needed for
+    the first-same-as-last property are kept, so FSAL tableaus stay FSAL."""
+    c = (0.0,) + tuple(float(x) for x in np.asarray(diffrax_tableau.c))
+    a = ((),) + tuple(tuple(float(x) for x in np.asarray(row)) for row in diffrax_tableau.a_lower)
+    b = tuple(float(x) for x in np.asarray(diffrax_tableau.b_sol))
+    return ButcherTableau(name=name, order=order, c=c, a=a, b=b)
+
+
+# the order-8 Dormand-Prince (DOP853) and the Tsitouras 5 tableaus, taken from diffrax (used
+# with a fixed step: the embedded error estimates are not needed)
+DOP853 = _from_diffrax("dop853", 8, diffrax.Dopri8.tableau)
+TSIT5 = _from_diffrax("tsit5", 5, diffrax.Tsit5.tableau)
+
+SOLVERS = {"rk4": RK4, "dp5": DP5, "dop853": DOP853, "dopri8": DOP853, "tsit5": TSIT5}
+
+
+def get_solver(solver) -> ButcherTableau:
+    """The tableau for a name in `SOLVERS` (case-insensitive) or a ButcherTableau itself."""
+    if isinstance(solver, ButcherTableau):
+        return solver
+    if isinstance(solver, str) and solver.lower() in SOLVERS:
+        return SOLVERS[solver.lower()]
+    raise ValueError(f"solver must be one of {sorted(SOLVERS)} or a ButcherTableau, got {solver!r}")
+
+
+def _lincomb(coeffs, ks):
+    out = None
+    for c, k in zip(coeffs, ks):
+        if c == 0.0:
+            continue
+        term = c * k
+        out = term if out is None else out + term
+    return out
+
+
+def _rk(accel, xi, v, a0, h, tab: ButcherTableau):
+    """One RK step for (xi' = v, v' = accel(xi, v)); returns xi1, v1, a1 = accel at the end."""
+    kx = [v]
+    kv = [a0]
+    for i in range(1, len(tab.c)):
+        dx = _lincomb(tab.a[i], kx)
+        dv = _lincomb(tab.a[i], kv)
+        xs = xi if dx is None else xi + h * dx
+        vs = v if dv is None else v + h * dv
+        kx.append(vs)
+        kv.append(accel(xs, vs))
+    xi1 = xi + h * _lincomb(tab.b, kx)
+    v1 = v + h * _lincomb(tab.b, kv)
+    a1 = kv[-1] if tab.fsal else accel(xi1, v1)
+    return xi1, v1, a1
+
+
+
+_get_solver = get_solver
