@@ -13,20 +13,23 @@ crossing of $\Sigma$ (the second zero of $\xi'$). Fixed points $P(A) = A$ are th
 planar autonomous flow the nontrivial Floquet multiplier of the cycle equals $P'(A)$, so the
 cycle is stable iff $|P'(A)| < 1$ (the map is monotone, $P' > 0$).
 
-**Numerics.** The flow is integrated in the shifted coordinate $z = \xi - \xi_S$ (so round-off
-scales with the amplitude, which matters near the Hopf point) by a fixed-step explicit
-Runge-Kutta method in structure-of-arrays form (default: the order-8 Dormand-Prince tableau,
-taken from `diffrax.Dopri8`). Every event (the return to $\Sigma$, the velocity extrema, the
-stick line $w = 0$) is located inside the step where it happens by Newton's method on the
-*length of that RK step*: the located point is exactly a point of the discrete flow, and its
-gradient comes from the implicit function theorem (the converged length is wrapped in
-`stop_gradient` and corrected by one Newton step whose derivative is also stopped). Everything
-is differentiable in forward mode (`jax.jvp`, `jax.jacfwd`: the loops are `lax.while_loop`s);
-the Floquet multiplier is a `jax.jvp` of the return map.
+**Numerics.** Everything steps on the stick/slip core (`jaxfric._integrate`): its lanes,
+tableaus (default: the order-8 DOP853), event location and switch interface. The sliding
+return map uses `_section.ForwardSlidingSwitch`, a switch of the core's interface for the
+smooth forward-sliding flow in the shifted coordinate $z = \xi - \xi_S$ (round-off scales with
+the amplitude, which matters near the Hopf point) that stops at the section; the stick-slip
+cycle uses the core's exact switch with its stops at the section and at the first stick.
+Every event (the return to $\Sigma$, the stick line $w = 0$, the velocity extrema) is located
+inside the step where it happens by Newton's method on the *length of that RK step*: the
+located point is exactly a point of the discrete flow, and its gradient comes from the
+implicit function theorem (the converged length is a `stop_gradient`, corrected by one Newton
+step whose divisor is also stopped). Everything is differentiable in forward mode
+(`jax.jvp`, `jax.jacfwd`: the loops are `lax.while_loop`s); the Floquet multiplier is a
+`jax.jvp` of the return map through the located crossing.
 
-This module keeps its own small RK kernel (rather than the integrator's `rk_step`) because it
-works in the shifted coordinate $z$, which keeps the relative accuracy of $P(A) - A$ for small
-$A$; it uses the same tableau family.
+Modules: `_results` (result types and codes), `_section` (the use of the core), `_return_map`,
+`_search` (the fixed-point search shared with the basins' attractor search), `_cycles`
+(shooting, `find_limit_cycles`), `_stick_slip`, `_continuation`, `_diagram`.
 
 **The stick-slip cycle.** Every stick phase ends at the same state
 $y_e = (\mu(0) - 2 D V_0,\ V_0)$ (THEORY.md section 7). The orbit from $y_e$ slips forward; when

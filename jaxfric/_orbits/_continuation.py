@@ -14,7 +14,12 @@ from .._oscillator import BeltOscillator
 from ._cycles import find_limit_cycles
 from ._results import CycleBranch
 from ._return_map import _return_map_impl
-from ._stepping import _default_dt, _dtype, _max_steps, _traced
+from ._section import (
+    default_dt as _default_dt,
+    max_steps_for as _max_steps,
+    osc_dtype as _dtype,
+    traced as _traced,
+)
 from ._stick_slip import _osc_at
 
 

@@ -17,7 +17,12 @@ from .._oscillator import BeltOscillator
 from ._results import LimitCycle, ORBIT_RESULTS, ReturnMap
 from ._return_map import _return_map_impl, return_map
 from ._search import polish_newton, sign_changes
-from ._stepping import _default_dt, _dtype, _max_steps, _traced
+from ._section import (
+    default_dt as _default_dt,
+    max_steps_for as _max_steps,
+    osc_dtype as _dtype,
+    traced as _traced,
+)
 
 
 def _cycle_from_map(osc, rm: ReturnMap) -> LimitCycle:

@@ -9,7 +9,7 @@ from .._oscillator import BeltOscillator
 from ._continuation import _join, continue_cycles
 from ._cycles import find_limit_cycles
 from ._results import NumericalBifurcationDiagram
-from ._stepping import _default_dt
+from ._section import default_dt as _default_dt
 from ._stick_slip import _osc_at, stick_slip_branch
 
 

@@ -12,117 +12,96 @@ import numpy as np
 from jaxtyping import ArrayLike
 
 from .._checks import is_concrete
+from .._integrate import _C_SLIP, _C_SLIP_END, _cast_osc, active_lanes, RESULTS, STOP_SECTION
 from .._oscillator import BeltOscillator
 from ._results import ORBIT_RESULTS, ReturnMap
-from ._stepping import (
-    _accel,
-    _default_dt,
-    _dtype,
-    _lane_shape,
-    _locate,
-    _max_steps,
-    _step,
-    _tableau,
-    _traced,
+from ._section import (
+    default_dt,
+    ForwardSlidingSwitch,
+    lane_shape,
+    locate_in_step,
+    max_steps_for,
+    osc_dtype,
+    shifted_accel,
+    sliding_lanes,
+    tableau,
+    traced,
 )
 
 
 def _return_map_impl(osc, A, dt, max_steps, solver):
-    dtype = _dtype(osc, A)
-    shape = _lane_shape(osc, A)
+    r"""From $(\xi_S + A, 0)$ along the forward-sliding flow to the next section crossing, on
+    the core's lanes (`ForwardSlidingSwitch`), with the extrema of $\xi'$ located inside
+    their steps. Traceable and differentiable in forward mode."""
+    dtype = osc_dtype(osc, A)
+    shape = lane_shape(osc, A)
+    osc = _cast_osc(osc, dtype)
     xs = osc.steady_state()
+    accel = shifted_accel(osc, xs)
+    tab = tableau(solver)
+    sw = ForwardSlidingSwitch(tab=tab)
     z = jnp.broadcast_to(jnp.asarray(A, dtype), shape)
     v = jnp.zeros(shape, dtype)
     h = jnp.asarray(dt, dtype)
-    one = jnp.ones(shape, dtype)
+    t_target = jnp.broadcast_to(max_steps.astype(dtype) * h, shape)
     ifalse = jnp.zeros(shape, bool)
     V0 = jnp.broadcast_to(osc.V0, shape)
-
+    st0 = sliding_lanes(osc, xs, z, v)
+    # the steps in which xi' has its maximum (upper half, after xi' > 0) and minimum (lower
+    # half): their start state and length, located after the loop
     carry0 = dict(
-        k=jnp.asarray(0),
-        z=z,
-        v=v,
-        n=jnp.zeros(shape, jnp.int32),
+        st=st0,
         phase=jnp.zeros(shape, jnp.int32),
-        done=ifalse,
-        bad=ifalse,
         touched=ifalse,
-        zmax=z,
-        vmax=v,
-        hmax=ifalse,
-        zmin=z,
-        vmin=v,
-        hmin=ifalse,
+        ext=jnp.zeros((4, 2) + shape, dtype),  # (z, v, a, h) x (max, min)
+        has=jnp.zeros((2,) + shape, bool),
         vhi=v,
         vlo=v,
     )
 
     def cond(c):
-        return (c["k"] < max_steps) & jnp.any(~c["done"])
+        return jnp.any(active_lanes(c["st"], t_target))
 
     def body(c):
-        z, v = c["z"], c["v"]
-        z1, v1 = _step(osc, xs, z, v, one, h, solver)
-        a0 = _accel(osc, xs, z, v, one)
-        a1 = _accel(osc, xs, z1, v1, one)
-        active = ~c["done"]
-        bad = active & ~(jnp.isfinite(z1) & jnp.isfinite(v1))
-        active = active & ~bad
-        up = active & (c["phase"] == 0) & (v1 > 0)
-        down = active & (c["phase"] == 1) & (v1 <= 0)
-        ev_max = active & (c["phase"] == 1) & (a0 > 0) & (a1 <= 0) & ~down
-        ev_min = active & (c["phase"] == 0) & (a0 < 0) & (a1 >= 0)
-        adv = active & ~down
+        # (the proposal is not carried through the loop: one RK step in the compiled body)
+        st = c["st"]
+        pr = sw.propose(osc, st, t_target, h)
+        st2, _ = sw.accept(osc, st, pr, t_target)
+        acc = (pr.case == _C_SLIP) | (pr.case == _C_SLIP_END)
+        a0, a1, v1 = st.a, pr.a1, pr.v1
+        ev_max = acc & (c["phase"] == 1) & (a0 > 0) & (a1 <= 0)
+        ev_min = acc & (c["phase"] == 0) & (a0 < 0) & (a1 >= 0)
+        start = jnp.stack([st.xi, st.v, st.a, pr.h])
+        ext = c["ext"]
+        ext = ext.at[:, 0].set(jnp.where(ev_max, start, ext[:, 0]))
+        ext = ext.at[:, 1].set(jnp.where(ev_min, start, ext[:, 1]))
         return dict(
-            k=c["k"] + 1,
-            z=jnp.where(adv, z1, z),
-            v=jnp.where(adv, v1, v),
-            n=c["n"] + adv.astype(jnp.int32),
-            phase=jnp.where(up, 1, c["phase"]),
-            done=c["done"] | down | bad,
-            bad=c["bad"] | bad,
-            touched=c["touched"] | (active & (v1 >= V0)),
-            zmax=jnp.where(ev_max, z, c["zmax"]),
-            vmax=jnp.where(ev_max, v, c["vmax"]),
-            hmax=c["hmax"] | ev_max,
-            zmin=jnp.where(ev_min, z, c["zmin"]),
-            vmin=jnp.where(ev_min, v, c["vmin"]),
-            hmin=c["hmin"] | ev_min,
-            vhi=jnp.where(adv, jnp.maximum(c["vhi"], v1), c["vhi"]),
-            vlo=jnp.where(adv, jnp.minimum(c["vlo"], v1), c["vlo"]),
+            st=st2,
+            phase=jnp.where(acc & (c["phase"] == 0) & (v1 > 0), 1, c["phase"]),
+            touched=c["touched"] | (acc & (v1 >= V0)),
+            ext=ext,
+            has=c["has"] | jnp.stack([ev_max, ev_min]),
+            vhi=jnp.where(acc, jnp.maximum(c["vhi"], v1), c["vhi"]),
+            vlo=jnp.where(acc, jnp.minimum(c["vlo"], v1), c["vlo"]),
         )
 
     c = lax.while_loop(cond, body, carry0)
-    ok = c["done"] & ~c["bad"]
-    # one stacked locate: [return to the section (xi' = 0), max of xi', min of xi' (xi'' = 0)]
-    kind = jnp.asarray([0, 1, 1]).reshape((3,) + (1,) * len(shape))
-
-    def event(osc_, xs_, zz, vv):
-        return jnp.where(kind == 0, vv, _accel(osc_, xs_, zz, vv, 1.0))
-
-    S, Z, V = _locate(
-        osc,
-        xs,
-        jnp.stack([c["z"], c["zmax"], c["zmin"]]),
-        jnp.stack([c["v"], c["vmax"], c["vmin"]]),
-        1.0,
-        h,
-        event,
-        solver,
-        jnp.stack([ok, c["hmax"], c["hmin"]]),
-    )
-    s, zc, vmx, vmn = S[0], Z[0], V[1], V[2]
-    period = c["n"].astype(dtype) * h + s
-    vmax = jnp.where(c["hmax"], jnp.maximum(vmx, c["vhi"]), c["vhi"])
-    vmin = jnp.where(c["hmin"], jnp.minimum(vmn, c["vlo"]), c["vlo"])
+    st = c["st"]
+    ok = st.stop == STOP_SECTION
+    bad = st.result == RESULTS.nonfinite
+    ext, has = c["ext"], c["has"]
+    # one stacked locate of both extrema of xi' (xi'' = 0)
+    _, V = locate_in_step(accel, ext[0], ext[1], ext[2], ext[3], lambda x, u, a: a, tab, has)
+    vmax = jnp.where(has[0], jnp.maximum(V[0], c["vhi"]), c["vhi"])
+    vmin = jnp.where(has[1], jnp.minimum(V[1], c["vlo"]), c["vlo"])
     result = jnp.where(
-        c["bad"],
+        bad,
         ORBIT_RESULTS.nonfinite,
         jnp.where(ok, ORBIT_RESULTS.success, ORBIT_RESULTS.no_return),
     ).astype(jnp.int32)
     nan = jnp.asarray(jnp.nan, dtype)
-    image = jnp.where(ok, zc, nan)
-    period = jnp.where(ok, period, nan)
+    image = jnp.where(ok, st.xi, nan)
+    period = jnp.where(ok, st.t, nan)
     touched = c["touched"] | (vmax >= V0)
     return image, period, vmax, vmin, touched, result
 
@@ -158,7 +137,7 @@ def return_map(
     - `amplitudes`: section amplitudes $A = \xi - \xi_S > 0$, any shape.
     - `dt`: fixed RK step (default 0.05 for `"dopri8"`, 0.01 for the order-5 methods).
     - `max_time`: give up (result `no_return`) after this time.
-    - `solver`: `"dopri8"` (default), `"dopri5"` or `"tsit5"` (tableaus of diffrax).
+    - `solver`: `"dopri8"` (default), `"dopri5"` or `"tsit5"` (the core's DOP853, DP5 and Tsit5 tableaus).
     - `derivative`: also compute $P'(A)$ by forward-mode autodiff.
 
     **Returns:** a [`jaxfric.ReturnMap`][]. Differentiable in forward mode w.r.t. the amplitudes
@@ -166,14 +145,13 @@ def return_map(
     """
     A = jnp.asarray(amplitudes)
     if not jnp.issubdtype(A.dtype, jnp.floating):
-        A = A.astype(_dtype(osc))
+        A = A.astype(osc_dtype(osc))
     if is_concrete(A) and A.size and not np.all(np.asarray(A) > 0):
         raise ValueError("amplitudes must be > 0 (section amplitude A = xi - xi_S)")
-    dt = _default_dt(dt, solver)
-    _tableau(solver)
-    ms = _max_steps(max_time, dt)
+    dt = default_dt(dt, solver)
+    ms = max_steps_for(max_time, dt)
     (image, period, vmax, vmin, touched, result), der = _return_map_jit(
-        osc, A, *_traced(osc, dt, ms), solver, derivative
+        osc, A, *traced(osc, dt, ms), solver, derivative
     )
     return ReturnMap(
         amplitude=jnp.broadcast_to(A, image.shape),

@@ -7,117 +7,125 @@ import jax.lax as lax
 import jax.numpy as jnp
 from jaxtyping import ArrayLike
 
+from .._integrate import (
+    _C_NONFINITE,
+    _C_REVERSE,
+    _C_SECTION,
+    _C_SLIP,
+    _C_SLIP_END,
+    _C_TO_STICK,
+    _cast_osc,
+    active_lanes,
+    init_lanes,
+    make_switch,
+    resume,
+    SLIP_BACKWARD,
+    SLIP_FORWARD,
+)
 from .._oscillator import BeltOscillator
 from ._results import ORBIT_RESULTS, StickSlipBranch, StickSlipCycle
-from ._stepping import (
-    _accel,
-    _default_dt,
-    _dtype,
-    _lane_shape,
-    _locate,
-    _max_steps,
-    _step,
-    _tableau,
-    _traced,
+from ._section import (
+    default_dt,
+    lane_shape,
+    locate_in_step,
+    max_steps_for,
+    osc_dtype,
+    tableau,
+    traced,
 )
 
 
-def _ev_w(osc, xs, z, v):
-    return osc.V0 - v
-
-
 def _stick_slip_impl(osc, dt, max_steps, solver):
-    dtype = _dtype(osc)
-    shape = _lane_shape(osc)
+    r"""The exit orbit on the core's exact switch (stops at the section and at the first
+    stick; reversals handled by the core), with the section amplitudes compared for the decay
+    test and the extrema of $\xi$ and $\xi'$ located inside their steps."""
+    dtype = osc_dtype(osc)
+    shape = lane_shape(osc)
+    osc = _cast_osc(osc, dtype)
+    tab = tableau(solver)
+    sw = make_switch("exact", solver=tab, stop_at_section=True, stop_at_stick=True)
     xs = jnp.broadcast_to(osc.steady_state(), shape).astype(dtype)
     ye = osc.stick_exit_state()
     xe = jnp.broadcast_to(ye[0], shape).astype(dtype)
     V0 = jnp.broadcast_to(osc.V0, shape).astype(dtype)
     h = jnp.asarray(dt, dtype)
+    t_target = jnp.broadcast_to(max_steps.astype(dtype) * h, shape)
     inf = jnp.full(shape, jnp.inf, dtype)
+    nan = jnp.full(shape, jnp.nan, dtype)
     ifalse = jnp.zeros(shape, bool)
-    z0 = xe - xs
+    # the mass leaves stick at the exit state into forward slip (acceleration 0 there)
+    st0 = init_lanes(osc, xe, V0)
+    st0 = eqx.tree_at(
+        lambda s: (s.mode, s.a, s.n_sticks, s.first_stick_time),
+        st0,
+        (
+            jnp.full(shape, SLIP_FORWARD, jnp.int32),
+            osc.acceleration(xe, V0, 1.0).astype(dtype),
+            jnp.zeros(shape, jnp.int32),
+            inf,
+        ),
+    )
     c0 = dict(
-        k=jnp.asarray(0),
-        z=z0,
-        v=V0,
-        d=jnp.ones(shape, dtype),
-        t=jnp.zeros(shape, dtype),
+        st=st0,
         done=ifalse,
         status=jnp.full(shape, ORBIT_RESULTS.no_return, jnp.int32),
         Aprev=inf,
+        A_first=nan,
         ncross=jnp.zeros(shape, jnp.int32),
         nrev=jnp.zeros(shape, jnp.int32),
-        zc=jnp.full(shape, jnp.nan, dtype),
-        tslip=jnp.full(shape, jnp.nan, dtype),
-        zlo=z0,
-        zhi=z0,
+        xc=nan,
+        tslip=nan,
+        xlo=xe,
+        xhi=xe,
         vlo=V0,
         vhi=V0,
     )
 
     def cond(c):
-        return (c["k"] < max_steps) & jnp.any(~c["done"])
-
-    def events(c, z1, v1):
-        z, v, d = c["z"], c["v"], c["d"]
-        active = ~c["done"]
-        a0 = _accel(osc, xs, z, v, d)
-        a1 = _accel(osc, xs, z1, v1, d)
-        ev_w = active & (c["k"] > 0) & (d * (V0 - v1) <= 0)
-        ev_sec = active & ~ev_w & (v > 0) & (v1 <= 0)
-        ev_up = active & ~ev_w & (v < 0) & (v1 >= 0)
-        ev_ext = active & ~ev_w & (jnp.sign(a0) != jnp.sign(a1)) & (a0 != 0)
-        return ev_w, ev_sec, ev_up, ev_ext
+        return jnp.any(active_lanes(c["st"], t_target) & ~c["done"])
 
     def body(c):
-        z, v, d = c["z"], c["v"], c["d"]
-        z1, v1 = _step(osc, xs, z, v, d, h, solver)
+        st = c["st"]
+        pr = sw.propose(osc, st, t_target, h)
+        st2, moved = sw.accept(osc, st, pr, t_target)
+        case = pr.case
         active = ~c["done"]
-        bad = active & ~(jnp.isfinite(z1) & jnp.isfinite(v1))
-        ev_w, ev_sec, ev_up, ev_ext = events(c, z1, v1)
-        any_ev = jnp.any(ev_w | ev_sec | ev_up | ev_ext)
+        sticks = active & (case == _C_TO_STICK)
+        rev = active & (case == _C_REVERSE)
+        sec = active & (case == _C_SECTION)
+        bad = active & (case == _C_NONFINITE)
+        A = st2.xi - xs
+        decays = sec & (c["ncross"] >= 1) & (A < c["Aprev"])
+        acc = active & ((case == _C_SLIP) | (case == _C_SLIP_END))
+        # extrema inside accepted slip steps: of xi' (xi'' = 0) and the minimum of xi
+        # (xi' = 0 crossed upwards); the maximum of xi is at the located section crossings
+        ev_ext = acc & (jnp.sign(st.a) != jnp.sign(pr.a1)) & (st.a != 0)
+        ev_up = acc & (st.v < 0) & (pr.v1 >= 0)
+        s_dir = jnp.where(st.mode == SLIP_BACKWARD, -1.0, 1.0).astype(dtype)
+        kind = jnp.asarray([0, 1]).reshape((2,) + (1,) * len(shape))
 
         def located(_):
-            # one stacked locate: [w = 0, section (xi' = 0 from above), xi' = 0 from below,
-            # extremum of xi' (xi'' = 0)]
-            kind = jnp.asarray([0, 1, 1, 2]).reshape((4,) + (1,) * len(shape))
-
-            def event(osc_, xs_, zz, vv):
-                return jnp.where(
-                    kind == 0,
-                    d * (osc_.V0 - vv),
-                    jnp.where(kind == 1, vv, _accel(osc_, xs_, zz, vv, d)),
-                )
-
-            S, Z, V = _locate(
-                osc,
-                xs,
-                jnp.stack([z] * 4),
-                jnp.stack([v] * 4),
-                d,
-                h,
-                event,
-                solver,
-                jnp.stack([ev_w, ev_sec, ev_up, ev_ext]),
+            X, V = locate_in_step(
+                lambda x, u: osc.acceleration(x, u, s_dir),
+                jnp.stack([st.xi] * 2),
+                jnp.stack([st.v] * 2),
+                jnp.stack([st.a] * 2),
+                pr.h,
+                lambda x, u, a: jnp.where(kind == 0, u, a),
+                tab,
+                jnp.stack([ev_up, ev_ext]),
             )
-            return S[0], Z[0], V[0], Z[1], Z[2], V[3]
+            return X[0], V[1]
 
-        def not_located(_):
-            return h * jnp.ones(shape, dtype), z1, v1, z1, z1, v1
-
-        sw, zw, vw, zs, zu, ve = lax.cond(any_ev, located, not_located, None)
-        # w = 0: stick or reverse
-        stick_ok = jnp.abs(zw + xs + 2.0 * osc.D * V0) <= osc.mu_static
-        sticks = ev_w & stick_ok & ~bad
-        reverse = ev_w & ~stick_ok & ~bad
-        # section crossing: decay test
-        decays = ev_sec & (c["ncross"] >= 1) & (zs < c["Aprev"]) & ~bad
-        adv = active & ~bad
-        t_new = c["t"] + jnp.where(ev_w, sw, h)
-        z_new = jnp.where(ev_w, zw, z1)
-        v_new = jnp.where(ev_w, vw, v1)
-        done = c["done"] | bad | sticks | decays
+        xu, ve = lax.cond(jnp.any(ev_ext | ev_up), located, lambda _: (st2.xi, st2.v), None)
+        mv = active & moved
+        xhi = jnp.where(mv, jnp.maximum(c["xhi"], st2.xi), c["xhi"])
+        xlo = jnp.where(mv, jnp.minimum(c["xlo"], st2.xi), c["xlo"])
+        xlo = jnp.where(ev_up, jnp.minimum(xlo, xu), xlo)
+        vhi = jnp.where(mv, jnp.maximum(c["vhi"], st2.v), c["vhi"])
+        vlo = jnp.where(mv, jnp.minimum(c["vlo"], st2.v), c["vlo"])
+        vhi = jnp.where(ev_ext, jnp.maximum(vhi, ve), vhi)
+        vlo = jnp.where(ev_ext, jnp.minimum(vlo, ve), vlo)
         status = jnp.where(
             bad,
             ORBIT_RESULTS.nonfinite,
@@ -127,52 +135,40 @@ def _stick_slip_impl(osc, dt, max_steps, solver):
                 jnp.where(decays, ORBIT_RESULTS.decayed, c["status"]),
             ),
         )
-        zhi = jnp.where(adv & ev_sec, jnp.maximum(c["zhi"], zs), c["zhi"])
-        zlo = jnp.where(adv & ev_up, jnp.minimum(c["zlo"], zu), c["zlo"])
-        vhi = jnp.where(adv & ev_ext, jnp.maximum(c["vhi"], ve), c["vhi"])
-        vlo = jnp.where(adv & ev_ext, jnp.minimum(c["vlo"], ve), c["vlo"])
-        vhi = jnp.where(adv, jnp.maximum(vhi, v_new), vhi)
-        vlo = jnp.where(adv, jnp.minimum(vlo, v_new), vlo)
-        zhi = jnp.where(adv, jnp.maximum(zhi, z_new), zhi)
-        zlo = jnp.where(adv, jnp.minimum(zlo, z_new), zlo)
         return dict(
-            k=c["k"] + 1,
-            z=jnp.where(adv, z_new, z),
-            v=jnp.where(adv, v_new, v),
-            d=jnp.where(reverse, -d, d),
-            t=jnp.where(adv, t_new, c["t"]),
-            done=done,
+            st=resume(st2, sec & ~decays),
+            done=c["done"] | sticks | decays | bad,
             status=status,
-            Aprev=jnp.where(adv & ev_sec, zs, jnp.where(reverse, inf, c["Aprev"])),
-            ncross=jnp.where(reverse, 0, c["ncross"] + (adv & ev_sec & ~decays).astype(jnp.int32)),
-            nrev=c["nrev"] + reverse.astype(jnp.int32),
-            zc=jnp.where(sticks, zw, c["zc"]),
-            tslip=jnp.where(sticks, t_new, c["tslip"]),
-            zlo=zlo,
-            zhi=zhi,
+            Aprev=jnp.where(sec, A, jnp.where(rev, inf, c["Aprev"])),
+            A_first=jnp.where(sec & jnp.isnan(c["A_first"]), A, c["A_first"]),
+            ncross=jnp.where(rev, 0, c["ncross"] + (sec & ~decays).astype(jnp.int32)),
+            nrev=c["nrev"] + rev.astype(jnp.int32),
+            xc=jnp.where(sticks, st2.xi, c["xc"]),
+            tslip=jnp.where(sticks, st2.t, c["tslip"]),
+            xlo=xlo,
+            xhi=xhi,
             vlo=vlo,
             vhi=vhi,
         )
 
     c = lax.while_loop(cond, body, c0)
     exists = c["status"] == ORBIT_RESULTS.success
-    nan = jnp.full(shape, jnp.nan, dtype)
-    xi_c = c["zc"] + xs
-    t_stick = jnp.where(exists, (xe - xi_c) / V0, nan)
+    t_stick = jnp.where(exists, (xe - c["xc"]) / V0, nan)
     t_slip = jnp.where(exists, c["tslip"], nan)
     return dict(
         exists=exists,
         period=t_slip + t_stick,
         slip_time=t_slip,
         stick_time=t_stick,
-        stick_position=jnp.where(exists, xi_c, nan),
+        stick_position=jnp.where(exists, c["xc"], nan),
         exit_state=jnp.stack([xe, V0], axis=-1),
-        xi_min=c["zlo"] + xs,
-        xi_max=c["zhi"] + xs,
+        xi_min=c["xlo"],
+        xi_max=c["xhi"],
         velocity_min=c["vlo"],
         velocity_max=c["vhi"],
         n_reversals=c["nrev"],
         result=c["status"],
+        section_amplitude=c["A_first"],
     )
 
 
@@ -205,10 +201,9 @@ def stick_slip_cycle(
 
     **Returns:** a [`jaxfric.StickSlipCycle`][].
     """
-    dt = _default_dt(dt, solver)
-    ms = _max_steps(max_time, dt)
-    _tableau(solver)
-    r = _stick_slip_jit(osc, *_traced(osc, dt, ms), solver)
+    dt = default_dt(dt, solver)
+    ms = max_steps_for(max_time, dt)
+    r = _stick_slip_jit(osc, *traced(osc, dt, ms), solver)
     amp = jnp.maximum(jnp.abs(r["velocity_max"]), jnp.abs(r["velocity_min"]))
     return StickSlipCycle(amplitude=amp, position_amplitude=0.5 * (r["xi_max"] - r["xi_min"]), **r)
 
@@ -231,7 +226,7 @@ def stick_slip_branch(
 
     **Returns:** a [`jaxfric.StickSlipBranch`][].
     """
-    values = jnp.asarray(values, _dtype(osc))
+    values = jnp.asarray(values, osc_dtype(osc))
     if values.ndim != 1:
         raise ValueError(f"values must be a 1-D array, got shape {values.shape}")
     lanes = _osc_at(osc, name, values)
