@@ -5,6 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from .._averaging import bifurcation_diagram as averaged_diagram
 from .._oscillator import BeltOscillator
 from ._continuation import _join, continue_cycles
 from ._cycles import find_limit_cycles
@@ -14,10 +15,8 @@ from ._stick_slip import _osc_at, stick_slip_branch
 
 
 def _averaged(osc, name, grid):
-    try:
-        from ._averaging import bifurcation_diagram as averaged_diagram
-    except ImportError:  # the averaging module is optional here
-        return None
+    """The first-order averaging prediction on `grid`, or None where averaging does not
+    apply to the oscillator (its `ValueError`)."""
     try:
         return averaged_diagram(osc, name, jnp.asarray(grid))
     except ValueError:
