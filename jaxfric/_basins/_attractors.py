@@ -13,10 +13,11 @@ passes through $[A_\text{stick}, P(A_\text{stick}))$, whose orbits lie between t
 orbit and the stick-exit orbit; if the stick-exit orbit returns to stick, they all stick. In
 every other case the fast path keeps integrating (no shortcut is taken where none is proven).
 
-The return map is evaluated with the same lane kernel and step as the classifiers, so the
-cycles are the fixed points of the *numerical* map the labels are computed with. Everything
-here runs on one compiled section kernel (lanes from any states, stopping at the section, at a
-stick, at a reversal or at a time; the first lanes' states recorded for the orbit traces):
+The return map is evaluated with the labellers' stepping (the core's exact switch with RK4 and
+its located section and stick stops, `_SWITCH`), so the cycles are the fixed points of the
+*numerical* map the labels are computed with. Everything here runs on one compiled section
+kernel (lanes from any states, stopping at the section, at a stick, at a reversal or at a
+time; the first lanes' states recorded for the orbit traces):
 $A_\text{stick}$ by multisection, the cycles by the shared fixed-point search of the orbits
 package (one vectorised scan, then multisection of all brackets at once), the fate of the
 stick-exit orbit by following it from section to section through the interval table, as the
@@ -34,10 +35,20 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._checks import is_concrete
+from .._integrate import (
+    _C_REVERSE,
+    _cast_osc,
+    ExactSwitch,
+    init_lanes,
+    RESULTS,
+    resume,
+    RK4,
+    STOP_SECTION,
+    STOP_STICK,
+)
 from .._orbits import find_limit_cycles, LimitCycle, ORBIT_RESULTS, StickSlipCycle
 from .._orbits._search import polish_multisection, sign_changes
 from .._oscillator import BeltOscillator
-from . import _kernel as K
 from ._classify import label_states, MAX_CYCLES, Tables
 from ._codes import _CONTINUE, SLIDING_CYCLE, STEADY_SLIDING, STICK_SLIP
 
@@ -53,18 +64,27 @@ _REC = 8192  # recorded steps per traced lane
 _REC_LANES = MAX_CYCLES  # lanes whose states are recorded
 
 
+# the labellers' switch: the core's exact switch with RK4, stopping at the section and at
+# the first stick (the configuration of `_classify`; the same discrete flow as the labels)
+_SWITCH = ExactSwitch(tab=RK4, stop_at_section=True, stop_at_stick=True)
+
+
 @eqx.filter_jit
-def _section_jit(osc, xi, v, d, dt, t_cap, stop_section, stop_reverse):
-    """Lanes from `(xi, v)` in direction `d`, stepped with the labeller's kernel until each
-    lands on the section (if `stop_section`), sticks, reverses (if `stop_reverse`), becomes
-    non-finite or reaches `t_cap`. The first `_REC_LANES` lanes record `(t, xi, v)` after every
-    step that moves them."""
-    ln = K.make_lanes(osc, xi, v, dt, d=d)
-    n = xi.shape[0]
+def _section_jit(osc, xi, v, dt, t_cap, stop_section, stop_reverse):
+    """Core lanes from `(xi, v)`, stepped with the labellers' switch until each lands on the
+    section (if `stop_section`; else it goes on), sticks, reverses (if `stop_reverse`),
+    fails or reaches `t_cap`. The first `_REC_LANES` lanes record `(t, xi, v)` after every
+    iteration that moves them."""
     dtype = xi.dtype
+    osc = _cast_osc(osc, dtype)
+    xs = osc.steady_state()
+    n = xi.shape[0]
+    st0 = init_lanes(osc, xi, v, 0.0)
+    target = jnp.broadcast_to(t_cap, (n,))
     nan = jnp.full((n,), jnp.nan, dtype)
     c0 = dict(
-        ln=ln,
+        st=st0,
+        pr=_SWITCH.propose(osc, st0, target, dt),
         status=jnp.zeros((n,), jnp.int32),
         A_first=nan,
         t_end=nan,
@@ -78,13 +98,13 @@ def _section_jit(osc, xi, v, d, dt, t_cap, stop_section, stop_reverse):
         return jnp.any(c["status"] == _RUN)
 
     def body(c):
-        ln = c["ln"]
-        new, ev = K.step(osc, ln, dt)
+        st, pr = c["st"], c["pr"]
+        new, moved = _SWITCH.accept(osc, st, pr, target)
         run = c["status"] == _RUN
-        sec = run & ev.section
-        stuck = run & ev.stuck
-        rev = run & ev.reversed
-        bad = run & ~(jnp.isfinite(new.xi) & jnp.isfinite(new.v))
+        sec = run & (new.stop == STOP_SECTION) & (st.stop != STOP_SECTION)
+        stuck = run & (new.stop == STOP_STICK) & (st.stop != STOP_STICK)
+        rev = run & (pr.case == _C_REVERSE)
+        bad = run & (new.result != RESULTS.success)
         status = jnp.where(
             stuck,
             _STUCK,
@@ -94,23 +114,25 @@ def _section_jit(osc, xi, v, d, dt, t_cap, stop_section, stop_reverse):
                 jnp.where(
                     rev & stop_reverse,
                     _REVERSED,
-                    jnp.where(run & (bad | (new.t >= t_cap)), _TIMEOUT, c["status"]),
+                    jnp.where(bad | (run & (new.t >= t_cap)), _TIMEOUT, c["status"]),
                 ),
             ),
         ).astype(jnp.int32)
         stop = run & (status != _RUN)
-        A_first = jnp.where(sec & jnp.isnan(c["A_first"]), ev.amplitude, c["A_first"])
-        moved = run & (new.t != ln.t)
-        m = moved[:_REC_LANES]
+        A = new.xi - xs
+        m = (run & moved)[:_REC_LANES]
         row = jnp.stack([new.t, new.xi, new.v], -1)[:_REC_LANES]
         idx = jnp.where(m, c["nrec"], _REC)
         rec = c["rec"].at[jnp.arange(_REC_LANES), idx].set(row, mode="drop")
+        # past the section when it is not a stop here
+        new = resume(new, sec & ~stop_section)
         return dict(
-            ln=K.where_lanes(run, new, ln),
+            st=new,
+            pr=_SWITCH.propose(osc, new, target, dt),
             status=status,
-            A_first=A_first,
+            A_first=jnp.where(sec & jnp.isnan(c["A_first"]), A, c["A_first"]),
             t_end=jnp.where(stop, new.t, c["t_end"]),
-            xi_end=jnp.where(stop, jnp.where(stuck, ev.stick_xi, new.xi), c["xi_end"]),
+            xi_end=jnp.where(stop, new.xi, c["xi_end"]),
             nrev=c["nrev"] + rev.astype(jnp.int32),
             rec=rec,
             nrec=jnp.minimum(c["nrec"] + m.astype(jnp.int32), _REC),
@@ -132,7 +154,7 @@ def _plain(osc):
 
 
 def _run(osc, xi, v, *, dt, t_cap, stop_section=True, stop_reverse=True):
-    """Numpy front end of `_section_jit`, in batches of `_PAD` lanes (forward slip, `d = 1`)."""
+    """Numpy front end of `_section_jit`, in batches of `_PAD` lanes."""
     xi = np.atleast_1d(np.asarray(xi, float))
     v = np.broadcast_to(np.asarray(v, float), xi.shape)
     n = xi.shape[0]
@@ -148,7 +170,6 @@ def _run(osc, xi, v, *, dt, t_cap, stop_section=True, stop_reverse=True):
             po,
             jnp.asarray(xb, dtype),
             jnp.asarray(vb, dtype),
-            jnp.ones(_PAD, dtype),
             jnp.asarray(dt, dtype),
             jnp.asarray(t_cap, dtype),
             jnp.asarray(bool(stop_section)),
@@ -597,7 +618,7 @@ def _exit_fate_fast(osc, dt, t_max, x_exit, V0, xs, a_stick, roots, il):
             k = int(np.searchsorted(roots, max(A, 0.0)))
             if il[k] != _CONTINUE:
                 return int(il[k])
-        xi, v, t = xs + A, 0.0, t + float(r["t"][0])
+        xi, v, t = float(r["xi"][0]), 0.0, t + float(r["t"][0])
     return None
 
 
