@@ -84,7 +84,6 @@ def _section_jit(osc, xi, v, dt, t_cap, stop_section, stop_reverse):
     nan = jnp.full((n,), jnp.nan, dtype)
     c0 = dict(
         st=st0,
-        pr=_SWITCH.propose(osc, st0, target, dt),
         status=jnp.zeros((n,), jnp.int32),
         A_first=nan,
         t_end=nan,
@@ -98,7 +97,9 @@ def _section_jit(osc, xi, v, dt, t_cap, stop_section, stop_reverse):
         return jnp.any(c["status"] == _RUN)
 
     def body(c):
-        st, pr = c["st"], c["pr"]
+        # (the proposal is not carried through the loop: one RK step in the compiled body)
+        st = c["st"]
+        pr = _SWITCH.propose(osc, st, target, dt)
         new, moved = _SWITCH.accept(osc, st, pr, target)
         run = c["status"] == _RUN
         sec = run & (new.stop == STOP_SECTION) & (st.stop != STOP_SECTION)
@@ -128,7 +129,6 @@ def _section_jit(osc, xi, v, dt, t_cap, stop_section, stop_reverse):
         new = resume(new, sec & ~stop_section)
         return dict(
             st=new,
-            pr=_SWITCH.propose(osc, new, target, dt),
             status=status,
             A_first=jnp.where(sec & jnp.isnan(c["A_first"]), A, c["A_first"]),
             t_end=jnp.where(stop, new.t, c["t_end"]),
