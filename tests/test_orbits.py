@@ -1,4 +1,4 @@
-"""Tests of jaxfric._orbits against references nobody tuned: scipy solve_ivp (DOP853, tight
+"""Tests of jaxfric._orbits (the orbit package on the stick/slip core) against references nobody tuned: scipy solve_ivp (DOP853, tight
 tolerances, events), closed forms of the averaged amplitudes, finite differences."""
 
 import math
@@ -416,3 +416,52 @@ def test_cli_bifurcation_writes_figure_and_data(tmp_path):
         rows = list(csv.reader(f))
     assert rows[0][1] == "D" and len(rows) > 5
     assert cli.main(["bifurcation", "--param", "E", "--out", str(out)]) == 2
+
+
+# ----------------------------------------------------------------------------- one core
+def test_return_map_is_the_cores_section_crossing():
+    """Below the stick line the sliding return map (forward-sliding switch, shifted
+    coordinate) and the core's exact switch with the same tableau and its section stop give
+    the same crossing to round-off; so does the attractor search's kernel with RK4."""
+    from jaxfric import _integrate as core
+    from jaxfric._basins._attractors import return_map_numeric
+
+    osc = _paper(0.04)
+    xs = osc.steady_state()
+    A = jnp.asarray(AS)
+    rm = jf.return_map(osc, A)
+    for solver, dt, tol in (("dop853", 0.05, 1e-12), ("rk4", 0.05, 1e-14)):
+        st = core.init_lanes(osc, xs + A, jnp.zeros_like(A))
+        st = core.run_lanes(osc, st, 1e3, dt=dt, solver=solver, stop_at_section=True)
+        assert np.all(np.asarray(st.stop) == core.STOP_SECTION)
+        if solver == "dop853":
+            np.testing.assert_allclose(np.asarray(st.xi - xs), np.asarray(rm.image), atol=tol)
+            np.testing.assert_allclose(np.asarray(st.t), np.asarray(rm.period), atol=tol)
+        else:
+            A1, T, status = return_map_numeric(osc, np.asarray(A), dt=dt)
+            assert np.all(status == 1)
+            np.testing.assert_allclose(A1, np.asarray(st.xi - xs), rtol=0, atol=tol)
+            np.testing.assert_allclose(T, np.asarray(st.t), rtol=0, atol=tol)
+
+
+def test_stick_slip_first_section_amplitude():
+    """The exit orbit's first section amplitude: order-8 stick_slip_cycle vs the attractor
+    search's RK4 trace (two step sizes and schemes) and vs scipy DOP853."""
+    osc = _paper(0.03)
+    ss = jf.stick_slip_cycle(osc)
+    att = jf.find_attractors(osc)
+    assert float(ss.section_amplitude) == pytest.approx(att.stick_slip.section_amplitude, abs=1e-6)
+    xs = float(osc.steady_state())
+    V0 = float(osc.V0)
+
+    def ev(t, y):
+        return y[1]
+
+    ev.direction = -1
+    ev.terminal = True
+    y1 = _exit_piece(osc, 1e-3)
+    sol = scipy.integrate.solve_ivp(
+        _rhs(osc), (1e-3, 20.0), list(y1), method="DOP853", rtol=1e-13, atol=1e-15, events=ev
+    )
+    assert max(sol.y[1]) < V0  # no stick before the section
+    assert float(ss.section_amplitude) == pytest.approx(sol.y_events[0][0][0] - xs, abs=1e-9)
