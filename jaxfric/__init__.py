@@ -67,6 +67,7 @@ from ._basins import (
 from ._fit import (
     compare_laws as compare_laws,
     fit_friction as fit_friction,
+    FIT_RESULTS as FIT_RESULTS,
     fit_trajectory as fit_trajectory,
     FitResult as FitResult,
     IdentifiabilityWarning as IdentifiabilityWarning,
