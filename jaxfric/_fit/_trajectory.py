@@ -273,6 +273,8 @@ def fit_trajectory(
         raise ValueError(f"params: unknown {unknown}; allowed are {list(allowed)}")
     if not params:
         raise ValueError(f"params: give at least one parameter to fit among {list(allowed)}")
+    if len(set(params)) != len(params):
+        raise ValueError(f"params: each parameter may appear only once, got {list(params)}")
     if y0 is None:
         y0 = np.array([xi[0], 0.0 if v is None else float(np.asarray(v)[0])])
     dtype = jnp.result_type(float)
