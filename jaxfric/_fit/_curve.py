@@ -361,10 +361,11 @@ def fit_friction(
     starting law and from `starts - 1` jittered copies of it ($u_j + \mathrm{jitter}\cdot z$,
     $z \sim N(0,1)$, a fixed key by default), all at once (`vmap`), and keeps the best.
     Covariance, standard errors and Student-$t$ intervals are computed in the natural
-    parameters at the optimum (see the module docstring and [`jaxfric.FitResult`][]).
+    parameters at the optimum, with the conventions of `scipy.optimize.curve_fit`
+    (`absolute_sigma=False` unless `absolute_weights`; see [`jaxfric.FitResult`][]).
 
     If the column-normalised Jacobian has condition number above `cond_threshold`
-    (or is rank deficient) an [`jaxfric.IdentifiabilityWarning`][] names the parameters that the
+    (or is rank deficient) a [`jaxfric.IdentifiabilityWarning`][] names the parameters that the
     data cannot tell apart (the large components of the near-null singular vector, and
     correlations beyond +-0.99).
 
