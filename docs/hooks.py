@@ -40,6 +40,7 @@ AREAS = {
     "_basins": "Basins of attraction",
     "_fit": "Fitting",
     "_cache": "Compilation cache",
+    "_io": "Results on disk",
 }
 ORDER = list(AREAS)
 
