@@ -6,6 +6,8 @@
   `docs/gallery/<name>.png` and its source).
 - CLI reference: the `<!-- cli-help -->` marker of `cli.md` becomes the output of
   `jaxfric --help` and of `jaxfric COMMAND --help` for every subcommand it lists.
+- Docstring check: a public function or class without a docstring is a warning (so
+  `mkdocs build --strict` fails); public constants without one are listed at info level.
 
 The pages are added in `on_files` and put into the nav in `on_config` (the nav entries named
 "API reference" and "Examples" are filled in).
@@ -14,6 +16,7 @@ The pages are added in `on_files` and put into the nav in `on_config` (the nav e
 from __future__ import annotations
 
 import ast
+import logging
 import os
 import pathlib
 import re
@@ -21,6 +24,7 @@ import subprocess
 import sys
 import tomllib
 
+import griffe
 from mkdocs.structure.files import File
 
 
@@ -43,6 +47,7 @@ AREAS = {
     "_io": "Results on disk",
 }
 ORDER = list(AREAS)
+log = logging.getLogger("mkdocs.hooks.jaxfric")
 
 
 # --------------------------------------------------------------------------- API reference
@@ -145,12 +150,34 @@ def _cli_markdown(args: list[str] | None = None, depth: int = 2) -> str:
     return "\n".join(parts)
 
 
+# --------------------------------------------------------------------------- docstrings
+def _check_docstrings() -> None:
+    """Warn for every public function or class (of `jaxfric` and `jaxfric.plot`) without a
+    docstring; list the constants without one."""
+    pkg = griffe.load("jaxfric", search_paths=[str(ROOT)], resolve_aliases=True)
+    constants = []
+    for prefix, init in (("", PACKAGE / "__init__.py"), ("plot.", PACKAGE / "plot" / "__init__.py")):
+        if not init.exists():
+            continue
+        for name in (n for ns in _reexports(init).values() for n in ns):
+            obj = pkg[prefix + name]
+            if obj.docstring and obj.docstring.value.strip():
+                continue
+            if obj.is_attribute:
+                constants.append(f"jaxfric.{prefix}{name}")
+            else:
+                log.warning(f"jaxfric.{prefix}{name} has no docstring")
+    if constants:
+        log.info(f"public constants without a docstring: {', '.join(constants)}")
+
+
 # --------------------------------------------------------------------------- hooks
 def _generated() -> dict[str, tuple[str, str]]:
     return {**_api_pages(), **_example_pages()}
 
 
 def on_config(config):
+    _check_docstrings()
     pages = _generated()
     nav = config["nav"]
     for entry in nav:
