@@ -91,13 +91,24 @@ def _example_pages() -> dict[str, tuple[str, str]]:
         title = first.rstrip(".")
         fig = GALLERY / f"{name}.png"
         figure = f"![{title}](../gallery/{name}.png)\n\n" if fig.exists() else ""
-        md = (
-            f"# {title}\n\n{rest.strip()}\n\n{figure}"
+        run = "" if "Run:" in rest else (
             f"Run it with `python examples/{name}.py` (add `--quick` for a short run).\n\n"
+        )
+        md = (
+            f"# {_escape(title)}\n\n{_escape(rest.strip())}\n\n{figure}{run}"
             f'```python title="examples/{name}.py"\n{path.read_text().rstrip()}\n```\n'
         )
         pages[f"examples/{name}.md"] = (_short_title(name, title), md)
     return pages
+
+
+def _escape(text: str) -> str:
+    """Plain docstring text as markdown: `<`, `>` and `*` escaped outside code spans and
+    `$...$` math (the examples write averages as `<C^2k>` and products with `*`)."""
+    parts = re.split(r"(`[^`]*`|\$[^$]+\$)", text)
+    for i in range(0, len(parts), 2):
+        parts[i] = parts[i].replace("<", "&lt;").replace(">", "&gt;").replace("*", "\\*")
+    return "".join(parts)
 
 
 def _short_title(name: str, title: str) -> str:
