@@ -57,7 +57,9 @@ def _reexports(init: pathlib.Path) -> dict[str, list[str]]:
     for node in ast.parse(init.read_text()).body:
         if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module:
             head = node.module.split(".")[0]
-            names = [a.asname or a.name for a in node.names if not (a.asname or a.name).startswith("_")]
+            names = [
+                a.asname or a.name for a in node.names if not (a.asname or a.name).startswith("_")
+            ]
             groups.setdefault(head, []).extend(names)
     return groups
 
@@ -91,9 +93,9 @@ def _example_pages() -> dict[str, tuple[str, str]]:
         title = first.rstrip(".")
         fig = GALLERY / f"{name}.png"
         figure = f"![{title}](../gallery/{name}.png)\n\n" if fig.exists() else ""
-        run = "" if "Run:" in rest else (
-            f"Run it with `python examples/{name}.py` (add `--quick` for a short run).\n\n"
-        )
+        run = f"Run it with `python examples/{name}.py` (add `--quick` for a short run).\n\n"
+        if "Run:" in rest:  # the docstring says how to run it
+            run = ""
         md = (
             f"# {_escape(title)}\n\n{_escape(rest.strip())}\n\n{figure}{run}"
             f'```python title="examples/{name}.py"\n{path.read_text().rstrip()}\n```\n'
@@ -167,7 +169,10 @@ def _check_docstrings() -> None:
     docstring; list the constants without one."""
     pkg = griffe.load("jaxfric", search_paths=[str(ROOT)], resolve_aliases=True)
     constants = []
-    for prefix, init in (("", PACKAGE / "__init__.py"), ("plot.", PACKAGE / "plot" / "__init__.py")):
+    for prefix, init in (
+        ("", PACKAGE / "__init__.py"),
+        ("plot.", PACKAGE / "plot" / "__init__.py"),
+    ):
         if not init.exists():
             continue
         for name in (n for ns in _reexports(init).values() for n in ns):

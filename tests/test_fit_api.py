@@ -173,8 +173,15 @@ def test_trajectory_fit_uses_the_same_definition():
     assert "f64[" not in repr(f) and isinstance(f.summary(), str)
     # the threshold on the same condition number decides as in the curve fit
     g = jf.fit_trajectory(
-        osc0, ts, xi, y0=y0, params=params, max_steps=30, cond_threshold=0.5 * cond_ref,
-        warn=False, **kw,
+        osc0,
+        ts,
+        xi,
+        y0=y0,
+        params=params,
+        max_steps=30,
+        cond_threshold=0.5 * cond_ref,
+        warn=False,
+        **kw,
     )
     assert not bool(g.identifiable) and set(g.indistinguishable) <= set(params)
 
@@ -207,4 +214,5 @@ def test_student_t_quantile_importable_without_warning():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         q = jf.student_t_quantile(0.975, 10.0)
-    np.testing.assert_allclose(float(q), 2.228138851986274, rtol=1e-10)  # scipy.stats.t.ppf(0.975, 10)
+    # reference: scipy.stats.t.ppf(0.975, 10)
+    np.testing.assert_allclose(float(q), 2.228138851986274, rtol=1e-10)

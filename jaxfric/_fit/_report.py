@@ -45,18 +45,21 @@ def values_repr(module: eqx.Module) -> str:
 
     def fmt(v):
         if isinstance(v, FIT_RESULTS):
-            return f"FIT_RESULTS.{to_data(v)}" if np.ndim(jax.tree.leaves(v)[0]) == 0 else repr(
-                np.asarray(to_data(v), dtype=object)
+            return (
+                f"FIT_RESULTS.{to_data(v)}"
+                if np.ndim(jax.tree.leaves(v)[0]) == 0
+                else repr(np.asarray(to_data(v), dtype=object))
             )
         if isinstance(v, eqx.Module) or v is None or isinstance(v, str | bool | int | float):
             return repr(v)
         if isinstance(v, tuple):
             return "(" + ", ".join(fmt(e) for e in v) + ("," if len(v) == 1 else "") + ")"
         a = np.asarray(v)
-        return f"{a.item():.6g}" if a.ndim == 0 and a.dtype.kind == "f" else np.array2string(
-            a, precision=6, separator=", ", threshold=20, edgeitems=3
+        return (
+            f"{a.item():.6g}"
+            if a.ndim == 0 and a.dtype.kind == "f"
+            else np.array2string(a, precision=6, separator=", ", threshold=20, edgeitems=3)
         )
 
     body = ", ".join(f"{f.name}={fmt(getattr(module, f.name))}" for f in dataclasses.fields(module))
     return f"{type(module).__name__}({body})"
-
