@@ -390,7 +390,8 @@ def fit_friction(
       is $(J^T W J)^{-1}$ (as curve_fit's `absolute_sigma=True`).
     - `rtol`, `atol`: Levenberg-Marquardt tolerances (default by dtype: 1e-10 / 1e-12 in
       float64, 1e-5 / 1e-6 in float32); `max_steps`: per start.
-    - `cond_threshold`: identifiability threshold on the condition number.
+    - `cond_threshold`: identifiability threshold on the condition number of the
+      column-normalised Jacobian (rank deficiency counts as infinite condition number).
     - `warn`: emit the `IdentifiabilityWarning` (the `identifiable` field is set regardless).
 
     **Returns:** a [`jaxfric.FitResult`][].

@@ -231,8 +231,9 @@ def fit_trajectory(
     with $\xi(t;\theta)$ from [`jaxfric.simulate`][] (dimensionless), solved by optimistix's
     Levenberg-Marquardt with forward-mode Jacobians through the simulator. Positivity and bounds
     by the same reparameterisation as [`jaxfric.fit_friction`][] (default: `D >= 0`,
-    decay rates `>= 0`). The covariance is $s^2 (J^TJ)^{-1}$ at the optimum in the natural
-    parameters ($J$ by `jax.jacfwd`), intervals with Student $t$.
+    `V0 >= 0`, decay rates `>= 0`). The covariance is $s^2 (J^TJ)^{-1}$ at the optimum in the
+    natural parameters ($J$ by `jax.jacfwd`), intervals with Student $t$; identifiability is
+    decided as in the curve fit (one definition, see `cond_threshold`).
 
     The smooth switch (`switch="smooth"`, width `eps`) is differentiable everywhere and is the
     natural choice here; `switch="exact"` differentiates through the exact (Filippov)
@@ -251,6 +252,13 @@ def fit_trajectory(
     - `bounds`: `{name: (lower, upper)}`.
     - `switch`, `eps`, `dt`, `solver`: passed to [`jaxfric.simulate`][].
     - `velocity_weight`: $\lambda$, weight of velocity residuals.
+    - `rtol`, `atol`: Levenberg-Marquardt tolerances (default 1e-6 / 1e-8); `max_steps`: its
+      step limit.
+    - `cond_threshold`: identifiability threshold on the condition number of the
+      column-normalised Jacobian (the definition of [`jaxfric.FitResult`][]; a trajectory
+      Jacobian is less well scaled than a curve's, hence the larger default).
+    - `warn`: emit an [`jaxfric.IdentifiabilityWarning`][] naming the parameters the data
+      cannot tell apart (the `identifiable` field is set regardless).
 
     **Returns:** a [`jaxfric.TrajectoryFit`][].
     """
