@@ -147,14 +147,14 @@ def test_chunked_and_resumed_identical(paper04, tmp_path):
     ck = tmp_path / "ck"
     first = jf.basins(osc, g, attractors=att, chunk_size=70, checkpoint=ck)
     assert first.info["chunks_computed"] == list(range(6)) and first.info["chunks_loaded"] == []
-    # delete two chunk files: a resumed run recomputes exactly those
-    os.remove(ck / "chunk_000002.npy")
-    os.remove(ck / "chunk_000005.npy")
+    # delete two chunks of the zarr store: a resumed run recomputes exactly those
+    os.remove(ck / "labels" / "c" / "2")
+    os.remove(ck / "labels" / "c" / "5")
     again = jf.basins(osc, g, attractors=att, chunk_size=70, checkpoint=ck)
     assert again.info["chunks_computed"] == [2, 5]
     assert again.info["chunks_loaded"] == [0, 1, 3, 4]
     assert np.array_equal(again.labels, whole.labels)
-    manifest = json.loads((ck / "manifest.json").read_text())
+    manifest = json.loads((ck / "zarr.json").read_text())["attributes"]
     assert manifest["n_chunks"] == 6
     # other parameters, grid or chunking -> clear error
     with pytest.raises(ValueError, match="different basin computation"):

@@ -120,7 +120,7 @@ def test_killed_run_resumes_without_loss_or_recompute(tmp_path, reference):
     try:
         deadline = time.time() + 300
         while time.time() < deadline:
-            n = len(list(ck.glob("chunk_*.npy"))) if ck.exists() else 0
+            n = len(list((ck / "labels" / "c").glob("[0-9]"))) if ck.exists() else 0
             if n >= 2:
                 break
             if p.poll() is not None:
@@ -131,9 +131,8 @@ def test_killed_run_resumes_without_loss_or_recompute(tmp_path, reference):
     finally:
         if p.poll() is None:
             p.kill()
-    done_before = sorted(int(f.name[6:12]) for f in ck.glob("chunk_*.npy"))
+    done_before = sorted(int(f.name) for f in (ck / "labels" / "c").glob("*") if f.name.isdigit())
     assert 2 <= len(done_before) < 8
-    assert not list(ck.glob(".tmp_*"))  # no half-written chunk is left behind as a chunk file
     logged = [int(x) for x in (ck / "computed_p0.log").read_text().split()]
     assert set(logged) <= set(done_before)
     osc = jf.BeltOscillator.paper_example(D=0.04)

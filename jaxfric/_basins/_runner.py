@@ -10,11 +10,11 @@ How a run is organised:
 3. Each chunk is padded to a multiple of the number of local devices and sharded over them
    (`jax.sharding.Mesh` + `jax.shard_map`: every device runs its own lane work queue on its
    share). With `XLA_FLAGS=--xla_force_host_platform_device_count=2` a CPU has two devices.
-4. With `checkpoint=path`, every finished chunk is written to `path/chunk_<i>.npy` atomically
-   (temporary file, then `os.replace`), next to a `manifest.json` holding a hash of everything
-   that determines the labels (parameters, grid, method, step, horizon, chunk size). The same
-   call again resumes: chunks already on disk are loaded, not recomputed. A checkpoint made
-   for other inputs raises `ValueError`.
+4. With `checkpoint=path`, `path` is a zarr store (`_checkpoint`): a `labels` array chunked
+   as the computation, and the manifest (a hash of everything that determines the labels:
+   parameters, grid, method, step, horizon, chunk size) in its attributes. Every finished chunk
+   is written into it; the same call again resumes: chunks already in the store are loaded,
+   not recomputed. A checkpoint made for other inputs raises `ValueError`.
 5. Several processes (`jax.distributed`): start every process with the same arguments after
    `jax.distributed.initialize(coordinator_address=..., num_processes=P, process_id=p)`.
    Process `p` labels the chunks `i` with `i % P == p`; then every process gathers the full
@@ -37,12 +37,13 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
+from . import _checkpoint
 from ._attractors import Attractors, find_attractors
 from ._classify import label_states
 from ._codes import label_name, STEADY_SLIDING, UNRESOLVED
 
 
-_FORMAT = "jaxfric-basins-checkpoint/1"
+_FORMAT = _checkpoint.FORMAT
 _SAMPLE_BLOCK = 65536
 
 
@@ -394,6 +395,7 @@ def _atomic_write_bytes(path, data: bytes):
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
+        _checkpoint.honour_umask(tmp)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -401,51 +403,12 @@ def _atomic_write_bytes(path, data: bytes):
         raise
 
 
-def _atomic_save_npy(path, arr):
-    import io
-
-    buf = io.BytesIO()
-    np.save(buf, arr)
-    _atomic_write_bytes(path, buf.getvalue())
-
-
-def _chunk_path(folder, i):
-    return os.path.join(folder, f"chunk_{i:06d}.npy")
-
-
 def _prepare_checkpoint(folder, manifest):
-    os.makedirs(folder, exist_ok=True)
-    mpath = os.path.join(folder, "manifest.json")
-    if os.path.exists(mpath):
-        with open(mpath) as f:
-            old = json.load(f)
-        if old.get("format") != _FORMAT or old.get("hash") != manifest["hash"]:
-            diff = [
-                k
-                for k in manifest["inputs"]
-                if old.get("inputs", {}).get(k) != manifest["inputs"][k]
-            ]
-            raise ValueError(
-                f"checkpoint {folder!r} belongs to a different basin computation "
-                f"(differs in: {', '.join(diff) or 'format'}); use another checkpoint "
-                "directory or delete this one"
-            )
-        return
-    try:
-        _atomic_write_bytes(mpath, json.dumps(manifest, indent=1).encode())
-    except FileExistsError:  # pragma: no cover
-        pass
+    _checkpoint.prepare(folder, manifest)
 
 
 def _load_chunk(folder, i, size):
-    p = _chunk_path(folder, i)
-    if not os.path.exists(p):
-        return None
-    try:
-        a = np.load(p)
-    except Exception:  # a damaged file is recomputed
-        return None
-    return a if a.shape == (size,) else None
+    return _checkpoint.load_chunk(folder, i, size)
 
 
 class _Progress:
@@ -629,7 +592,7 @@ def basins(
         labels[a:b] = lab
         t_label += time.perf_counter() - t0
         if folder is not None:
-            _atomic_save_npy(_chunk_path(folder, i), lab)
+            _checkpoint.save_chunk(folder, i, lab)
             with open(os.path.join(folder, f"computed_p{pi}.log"), "a") as f:
                 f.write(f"{i}\n")
         computed.append(i)
