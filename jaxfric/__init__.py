@@ -107,6 +107,11 @@ from ._integrate import (
     Solution as Solution,
     STICK as STICK,
 )
+from ._io import (
+    open_result as open_result,
+    save_result as save_result,
+    to_dataset as to_dataset,
+)
 from ._orbits import (
     continue_cycles as continue_cycles,
     CycleBranch as CycleBranch,
