@@ -64,7 +64,7 @@ def provenance(*, command=None, spec=None, osc=None, kind: str) -> dict:
         "kind": kind,
         "jaxfric_version": _version(),
         "command": command,
-        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "platform": f"{platform.platform()}; python {platform.python_version()}",
     }
     try:

@@ -434,7 +434,8 @@ def test_cli_fit_with_oscillator_and_comparison(tmp_path, capsys):
     from jaxfric.cli import main
 
     csv_path = _write(tmp_path, _csv_text(W, _data(18)))
-    args = ["fit", csv_path, "--compare", "rational", "--no-figure", "--samples", "200"]
+    args = ["fit", csv_path, "--compare", "rational", "--no-figure", "--draws", "200",
+            "--out", str(tmp_path / "out")]
     for k, v in OSC_PHYS.items():
         args += [f"--{k}", str(v)]
     rc = main(args)
@@ -477,7 +478,7 @@ def test_fit_figure_and_band():
     )
     se = np.sqrt(np.einsum("ni,ij,nj->n", g, np.asarray(fit.covariance), g))
     np.testing.assert_allclose(hi - m, stats.t.ppf(0.975, 37) * se, rtol=1e-5)
-    fig = jplot.fit_figure(fit, W, mu)
+    fig, _ = jplot.fit_figure(fit, W, mu)
     assert len(fig.axes) == 2
     import matplotlib.pyplot as plt
 

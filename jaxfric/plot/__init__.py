@@ -1,7 +1,8 @@
 """Matplotlib figures for jaxfric (the only part of jaxfric that imports matplotlib).
 
 Each figure function takes data objects returned by the library (or a few arrays), draws on a
-given `ax` (or a new figure), and returns the matplotlib `Figure`.
+given `ax` (or a new figure), and returns `(fig, ax)`. Importing this module does not change
+the matplotlib backend.
 """
 
 from ._basins import (
@@ -9,7 +10,11 @@ from ._basins import (
     basin_sweep_figure as basin_sweep_figure,
 )
 from ._bifurcation import bifurcation_diagram as bifurcation_diagram
-from ._common import save_figure as save_figure
+from ._common import (
+    physical_axes as physical_axes,
+    physical_parameter_axis as physical_parameter_axis,
+    save_figure as save_figure,
+)
 from ._fit import fit_figure as fit_figure
 from ._maps import (
     amplitude_rate_figure as amplitude_rate_figure,

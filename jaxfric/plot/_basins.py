@@ -36,7 +36,7 @@ def basin_map_figure(bm, ax=None, *, averaged: bool = True, cycles: bool = True,
     - `bm`: a [`jaxfric.BasinMap`][] (grid, samples or states).
     - `ax`: optional matplotlib axes. `averaged`, `cycles`, `legend`: what to overlay.
 
-    **Returns:** the matplotlib `Figure`.
+    **Returns:** `(fig, ax)`: the matplotlib figure and axes.
     """
     from .._basins._codes import label_name
 
@@ -116,7 +116,7 @@ def basin_map_figure(bm, ax=None, *, averaged: bool = True, cycles: bool = True,
             handles.append(Patch(color=_color(c)))
             names.append(f"{label_name(c)} {100 * bm.fraction(c):.1f}%")
         ax.legend(handles, names, fontsize=7, loc="lower left", framealpha=0.85)
-    return fig
+    return fig, ax
 
 
 def basin_sweep_figure(sw, ax=None):
@@ -125,7 +125,7 @@ def basin_sweep_figure(sw, ax=None):
 
     **Arguments:** `sw`: a [`jaxfric.BasinSweep`][]; `ax`: optional axes.
 
-    **Returns:** the matplotlib `Figure`.
+    **Returns:** `(fig, ax)`: the matplotlib figure and axes.
     """
     from .._basins._codes import label_name
 
@@ -155,4 +155,4 @@ def basin_sweep_figure(sw, ax=None):
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = ax2.get_legend_handles_labels()
     ax.legend(h1 + h2, l1 + l2, fontsize=7, loc="center right")
-    return fig
+    return fig, ax

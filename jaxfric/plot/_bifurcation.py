@@ -33,7 +33,7 @@ def bifurcation_diagram(
     - `averaged`, `stick_slip`, `show_V0`: switch the overlays.
     - `title`: axes title (default: none).
 
-    **Returns:** the matplotlib `Figure`.
+    **Returns:** `(fig, ax)`: the matplotlib figure and axes.
     """
     if quantity not in ("velocity_amplitude", "section_amplitude"):
         raise ValueError(
@@ -138,7 +138,7 @@ def bifurcation_diagram(
     ax.legend(fontsize=8, loc="best")
     if title:
         ax.set_title(title)
-    return fig
+    return fig, ax
 
 
 def _steady_stable_at(diagram, p) -> bool:

@@ -12,6 +12,7 @@ def fit_figure(
     w,
     mu,
     *,
+    ax=None,
     fig=None,
     speed_unit: str = "m/s",
     speed_factor: float = 1.0,
@@ -37,13 +38,21 @@ def fit_figure(
     - `others`: further `FitResult`s drawn as dashed curves (e.g. from `compare_laws`).
     - `title`: optional figure title.
 
-    **Returns:** the matplotlib `Figure`.
+    - `ax`: optional axes to draw on: a pair `(data, residuals)`, or one axes (no residual
+      panel); default: a new figure with both (or two new panels of `fig`).
+
+    **Returns:** `(fig, (ax, axr))`: the figure and the data and residual axes (`axr` is None
+    when one axes was given).
     """
     w = np.asarray(w, dtype=float)
     mu = np.asarray(mu, dtype=float)
-    if fig is None:
-        fig = plt.figure(figsize=(6.4, 5.6), layout="constrained")
-    ax, axr = fig.subplots(2, 1, sharex=True, height_ratios=[3, 1.2])
+    if ax is not None:
+        ax, axr = (ax, None) if not isinstance(ax, (tuple, list)) else tuple(ax)
+        fig = ax.figure
+    else:
+        if fig is None:
+            fig = plt.figure(figsize=(6.4, 5.6), layout="constrained")
+        ax, axr = fig.subplots(2, 1, sharex=True, height_ratios=[3, 1.2])
     lo = 0.0 if w.min() >= 0 else w.min()
     grid = np.linspace(min(lo, w.min()), w.max(), n_grid)
     m, lower, upper = (np.asarray(a) for a in fit.predict(grid, level=level))
@@ -68,6 +77,9 @@ def fit_figure(
         for n, v, s in zip(fit.names, fit.values, fit.stderr)
     )
     ax.set_title(title or params, fontsize="small")
+    if axr is None:
+        ax.set_xlabel(f"sliding speed w [{speed_unit}]")
+        return fig, (ax, None)
     res = np.asarray(fit.residuals)
     s = float(fit.sigma)
     axr.axhline(0.0, color="k", lw=0.8)
@@ -76,4 +88,4 @@ def fit_figure(
     axr.plot(w * speed_factor, res, "o", ms=3, color="C0")
     axr.set_ylabel("residual")
     axr.set_xlabel(f"sliding speed w [{speed_unit}]")
-    return fig
+    return fig, (ax, axr)

@@ -34,7 +34,7 @@ def amplitude_rate_figure(av, A=None, *, ax=None, title: str | None = None):
     stationary amplitudes (filled: stable, open: unstable) and the validity limit $A = V_0$.
 
     **Arguments:** `av`; `A` (amplitudes to draw, default 400 points on `av.amplitude_range`);
-    `ax`; `title`. **Returns:** the `Figure`.
+    `ax`; `title`. **Returns:** `(fig, ax)`.
     """
     fig, ax = new_axes(ax)
     lo, hi = (float(x) for x in np.asarray(av.amplitude_range))
@@ -55,7 +55,7 @@ def amplitude_rate_figure(av, A=None, *, ax=None, title: str | None = None):
     ax.set_ylabel("$A'$")
     ax.set_title(title or f"averaged amplitude equation ({av.hopf_type} Hopf)")
     ax.legend(loc="best", fontsize=8)
-    return fig
+    return fig, ax
 
 
 def stability_map_figure(smap, *, ax=None, levels: int = 21, title: str | None = None):
@@ -63,7 +63,7 @@ def stability_map_figure(smap, *, ax=None, levels: int = 21, title: str | None =
     [`jaxfric.StabilityMap`][], with cond. 2 ($f = 0$, Hopf border, black), cond. 1 and 4
     ($f = \pm 2$, white) and cond. 3 ($A_2 = V_0$, dashed).
 
-    **Returns:** the `Figure`.
+    **Returns:** `(fig, ax)`.
     """
     fig, ax = new_axes(ax)
     x, y = np.asarray(smap.x), np.asarray(smap.y)
@@ -89,7 +89,7 @@ def stability_map_figure(smap, *, ax=None, levels: int = 21, title: str | None =
     ax.set_xlabel(smap.x_name)
     ax.set_ylabel(smap.y_name)
     ax.set_title(title or "parameter map (Fig. 9)")
-    return fig
+    return fig, ax
 
 
 def _draw_branches(ax, diagram, *, show_V0=True):
@@ -131,7 +131,7 @@ def averaged_bifurcation_figure(
     steady state $A = 0$ and the cycle amplitudes against the parameter, stable solid,
     unstable dashed; cycles beyond the stick line ($A \ge V_0$, invalid) in grey.
 
-    **Returns:** the `Figure`.
+    **Returns:** `(fig, ax)`.
     """
     fig, ax = new_axes(ax)
     _draw_branches(ax, diagram, show_V0=show_V0)
@@ -139,7 +139,7 @@ def averaged_bifurcation_figure(
     ax.set_ylim(-0.03 * top, top)
     ax.legend(loc="best", fontsize=8)
     ax.set_title(title or "averaged bifurcation diagram (Fig. 14)")
-    return fig
+    return fig, ax
 
 
 def portrait_section_figure(diagram, *, ax=None, title: str | None = None):
@@ -147,7 +147,7 @@ def portrait_section_figure(diagram, *, ax=None, title: str | None = None):
     bands coloured by the type of the steady state (node/focus, stable/unstable; cond. 1, 2, 4)
     with the averaged cycle amplitudes on top, from a [`jaxfric.BifurcationDiagram`][].
 
-    **Returns:** the `Figure`.
+    **Returns:** `(fig, ax)`.
     """
     fig, ax = new_axes(ax)
     p = np.asarray(diagram.values)
@@ -175,14 +175,14 @@ def portrait_section_figure(diagram, *, ax=None, title: str | None = None):
     ax.set_ylim(-0.03 * top, top)
     ax.legend(loc="best", fontsize=7)
     ax.set_title(title or "phase-portrait types along a section (Fig. 10)")
-    return fig
+    return fig, ax
 
 
 def quadrant_map_figure(qmap, *, ax=None, title: str | None = None):
     r"""Figs. 12/15: the $(K_1, K_3)$ plane coloured by the codes S/x, S/U, U/S, U/x of a
     [`jaxfric.QuadrantMap`][], with the validity borders B1 ($A_2 = V_0$) and B2 ($A_2 = R$).
 
-    **Returns:** the `Figure`.
+    **Returns:** `(fig, ax)`.
     """
     fig, ax = new_axes(ax)
     K1, K3 = np.asarray(qmap.K1), np.asarray(qmap.K3)
@@ -211,7 +211,7 @@ def quadrant_map_figure(qmap, *, ax=None, title: str | None = None):
     ax.set_xlabel("$K_1$")
     ax.set_ylabel("$K_3$")
     ax.set_title(title or "steady state / cycle (Figs. 12, 15)")
-    return fig
+    return fig, ax
 
 
 def friction_plane_section_figure(fmap, *, ax=None, title: str | None = None):
@@ -219,7 +219,7 @@ def friction_plane_section_figure(fmap, *, ax=None, title: str | None = None):
     [`jaxfric.FrictionPlaneMap`][]: the codes as in Fig. 12, and the lines $S_1 = 0$ (Hopf
     border) and $S_2 = 0$; cycles exist only in the wedge between them.
 
-    **Returns:** the `Figure`.
+    **Returns:** `(fig, ax)`.
     """
     fig, ax = new_axes(ax)
     k1, k3 = np.asarray(fmap.k1), np.asarray(fmap.k3)
@@ -245,7 +245,7 @@ def friction_plane_section_figure(fmap, *, ax=None, title: str | None = None):
     ax.set_xlabel("$k_1$")
     ax.set_ylabel("$k_3$")
     ax.set_title(title or f"friction parameters at $k_2$ = {float(fmap.k2):g} (Fig. 17)")
-    return fig
+    return fig, ax
 
 
 def friction_planes_figure(
@@ -255,7 +255,7 @@ def friction_planes_figure(
     space $(k_1, k_2, k_3)$ (3-D axes), optionally with a parameter point `point = (k1, k2, k3)`
     and its signed distance $S_1$.
 
-    **Returns:** the `Figure`.
+    **Returns:** `(fig, ax)`.
     """
     import matplotlib.pyplot as plt
 
@@ -284,4 +284,4 @@ def friction_planes_figure(
     ax.set_ylim(b0, b1)
     ax.set_zlim(c0, c1)
     ax.set_title(title or "planes $S_1 = 0$ (blue) and $S_2 = 0$ (orange) (Fig. 16)")
-    return fig
+    return fig, ax

@@ -30,7 +30,7 @@ def phase_portrait(
     - `stick_line`: draw the stick segment $\xi' = V_0$, $|\xi + 2 D V_0| \le \mu(0)$.
     - `steady_state`: mark the steady sliding state $(\xi_S, 0)$.
 
-    **Returns:** the matplotlib `Figure`.
+    **Returns:** `(fig, ax)`: the matplotlib figure and axes.
     """
     fig, ax = new_axes(ax)
     ys = np.asarray(sol.ys).reshape(-1, np.shape(sol.ys)[-2], 2)
@@ -71,7 +71,7 @@ def phase_portrait(
     ax.set_ylabel(r"$\xi' = \dot x / (\omega_0 L)$")
     ax.set_title(f"D = {D:.4g}, V0 = {V0:.4g}")
     ax.legend(loc="lower left", fontsize=8)
-    return fig
+    return fig, ax
 
 
 def time_series(osc, sol, *, ax=None, index=0):
@@ -95,4 +95,4 @@ def time_series(osc, sol, *, ax=None, index=0):
     )
     ax.set_xlabel(r"$\tau = \omega_0 t$")
     ax.legend(fontsize=8)
-    return fig
+    return fig, ax

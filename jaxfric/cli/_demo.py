@@ -1,13 +1,18 @@
-"""`jaxfric demo`: the paper's example end to end, on built-in defaults.
+"""`jaxfric demo`: the paper's example (or any specification) end to end.
 
 Every number printed or written comes from a public jaxfric function; nothing is typed in.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import time
+
+import numpy as np
+
+import jaxfric as jf
+
+from . import _options as o
 
 
 def register(sub) -> None:
@@ -17,27 +22,22 @@ def register(sub) -> None:
         description=(
             "Analyse the paper's example (Hetzler, Schwarzer & Seemann 2007, section 3.3: "
             "N = 9000 N, m = 1 kg, omega0 = 5000 rad/s, v0 = 1 m/s, mu = 0.25 + 0.15 exp(-2 w)) "
-            "and write the key figures and a summary.json to --out."
+            "and write the key figures, the data (basin_map.nc, bifurcation_D.nc, "
+            "stability_map.nc) and a summary.json to --out. Another oscillator: --preset, "
+            "--config or flags (e.g. --D 0.045)."
         ),
     )
-    d.add_argument("--D", type=float, default=0.04, help="damping ratio of the basin map (0.04)")
-    d.add_argument(
-        "--out", default="jaxfric-output", help="folder for figures and summary (./jaxfric-output)"
-    )
-    d.add_argument("--quick", action="store_true", help="coarse grids and short runs (for CI)")
+    o.add_spec(d)
+    o.add_common(d)
     d.set_defaults(func=run)
 
 
 def _f(x) -> float:
-    import numpy as np
-
     return float(np.asarray(x))
 
 
 def oscillator_summary(osc) -> dict:
     """Steady state and linear stability of `osc` as a JSON-friendly dict."""
-    import numpy as np
-
     st = osc.linear_stability()
     out = {
         "D": _f(osc.D),
@@ -77,26 +77,42 @@ def _print_oscillator(s: dict) -> None:
 
 def run(args) -> int:
     import jax.numpy as jnp
-    import numpy as np
+    import matplotlib.pyplot as plt
 
-    import jaxfric as jf
     import jaxfric.plot as jp
 
     t_start = time.perf_counter()
+    o.check_dpi(args)
+    osc, spec = o.oscillator(args)
     quick = bool(args.quick)
-    out = os.path.abspath(args.out)
-    os.makedirs(out, exist_ok=True)
-    summary: dict = {"quick": quick, "figures": {}}
+    fmt = args.format
+    names = {
+        "phase_portraits": f"fig11_phase_portraits.{fmt}",
+        "basin_map": f"basin_map.{fmt}",
+        "bifurcation": f"bifurcation_D.{fmt}",
+        "D_alpha_map": f"fig09_D_alpha_map.{fmt}",
+    }
+    out = o.Outputs(args)
+    out.plan(
+        *names.values(), "basin_map.nc", "bifurcation_D.nc", "stability_map.nc", "summary.json"
+    )
+    out.check()
+    prov = o.provenance_kwargs(args, spec)
+    folder = os.path.abspath(args.out)
+    out.folder = folder
+    out.files = {k: os.path.join(folder, k) for k in out.files}
+    summary: dict = {"quick": quick, "figures": {}, "data": {}}
+    steps = o.bar(args, 6, "demo", unit="step")
 
-    D_map = float(args.D)
-    osc = jf.BeltOscillator.paper_example(D=D_map)
-    osc03 = jf.BeltOscillator.paper_example(D=0.03)
+    D_map = _f(osc.D)
+    osc03 = osc.replace(D=0.03)
 
     # ------------------------------------------------------------ analysis
-    print("== The paper's example (section 3.3) ==")
+    print(f"== The oscillator ({', '.join(spec['sources'])}) ==")
     s = oscillator_summary(osc)
     _print_oscillator(s)
     summary["oscillator"] = s
+    summary["specification"] = o.spec_record(spec)
 
     border = _f(jf.hopf_border(osc, "D"))
     # the paper's reading (section 3.1): the slip law continued beyond V0, as `jaxfric analyze`
@@ -112,6 +128,7 @@ def run(args) -> int:
             f"{'stable' if bool(c.stable) else 'unstable'}, {c.validity}"
         )
     summary["averaging"] = dict(av.summary(), hopf_border_D=border)
+    steps.update(1)
 
     print("== Periodic orbits by shooting (exact system) ==")
     cycles = jf.find_limit_cycles(osc, amplitudes=(0.01, 0.9 * _f(osc.V0)))
@@ -132,8 +149,8 @@ def run(args) -> int:
             f"{d['multiplier']:.6g} ({'stable' if d['stable'] else 'unstable'})"
         )
     summary["stick_slip"] = {}
-    for label, o in (("D=0.03", osc03), (f"D={D_map:g}", osc)):
-        ss = jf.stick_slip_cycle(o)
+    for label, oo in (("D=0.03", osc03), (f"D={D_map:g}", osc)):
+        ss = jf.stick_slip_cycle(oo)
         d = {
             "exists": bool(ss.exists),
             "period": _f(ss.period),
@@ -149,65 +166,87 @@ def run(args) -> int:
             )
         else:
             print(f"  stick-slip cycle at {label}: does not exist")
+    steps.update(1)
 
     # ------------------------------------------------------------ figures
-    import matplotlib.pyplot as plt
-
-    # Fig. 11: phase portraits at D = 0.03 and D = 0.04
+    # Fig. 11: phase portraits at D = 0.03 and at the specification's D
     t1 = 150.0 if quick else 400.0
     ts = jnp.linspace(0.0, t1, int(t1 / 0.05) + 1)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.6), layout="constrained")
     A_cyc = _f(cycles[0].section_amplitude) if cycles else 0.25
-    for ax, o, offsets in (
+    for ax, oo, offsets in (
         (axes[0], osc03, (0.02,)),
         (axes[1], osc, (0.8 * A_cyc, 1.15 * A_cyc)),
     ):
-        xs = _f(o.steady_state())
+        xs = _f(oo.steady_state())
         y0 = jnp.array([[xs + a, 0.0] for a in offsets])
-        sol = jf.simulate(o, y0, t1, dt=0.01, saveat=jf.SaveAt(ts=ts))
-        jp.phase_portrait(o, sol, ax=ax)
-    path = jp.save_figure(fig, os.path.join(out, "fig11_phase_portraits.png"))
-    summary["figures"]["phase_portraits"] = path
+        sol = jf.simulate(oo, y0, t1, dt=0.01, saveat=jf.SaveAt(ts=ts))
+        jp.phase_portrait(oo, sol, ax=ax)
+    if osc.scales is not None:
+        jp.physical_axes(axes[1], osc)
+    summary["figures"]["phase_portraits"] = out.figure(fig, names["phase_portraits"])
+    steps.update(1)
 
-    # basin map at D = D_map with the cycles drawn over it
+    # basin map at the specification's D with the cycles drawn over it
     n = 64 if quick else 256
     xs = _f(osc.steady_state())
     V0 = _f(osc.V0)
     xg = jnp.linspace(xs - 1.3 * V0, xs + 1.3 * V0, n)
     vg = jnp.linspace(-1.3 * V0, 1.05 * V0, n)
-    bm = jf.basins(osc, (xg, vg))
+    bm = jf.basins(osc, (xg, vg), progress=False)
     fr = {jf.label_name(k): v for k, v in bm.fractions.items()}
     summary["basins"] = {
         "grid": [n, n],
         "fractions": fr,
         "min_disturbance": float(bm.min_disturbance),
     }
-    fig = jp.basin_map_figure(bm)
-    path = jp.save_figure(fig, os.path.join(out, "basin_map.png"))
-    summary["figures"]["basin_map"] = path
+    fig, ax = jp.basin_map_figure(bm)
+    if osc.scales is not None:
+        jp.physical_axes(ax, osc)
+    summary["figures"]["basin_map"] = out.figure(fig, names["basin_map"])
+    summary["data"]["basin_map"] = out.netcdf(jf.to_dataset(bm, **prov), "basin_map.nc")
+    steps.update(1)
 
     # bifurcation diagram in D (numerical branches + averaged prediction)
-    lo, hi = (0.0368, 0.05) if quick else (0.0366, 0.06)
+    if np.isfinite(border) and border > 0:
+        lo, hi = (1.007 * border, 1.37 * border) if quick else (1.002 * border, 1.64 * border)
+    else:
+        lo, hi = 0.5 * D_map, 1.5 * D_map
     bd = jf.numerical_bifurcation_diagram(osc, "D", (lo, hi), n=9 if quick else 31)
-    fig = jp.bifurcation_diagram(bd)
-    path = jp.save_figure(fig, os.path.join(out, "bifurcation_D.png"))
-    summary["figures"]["bifurcation"] = path
-
-    # Fig. 9: the f(D, alpha) map with cond. 1-4
-    m = 41 if quick else 121
-    smap = jf.stability_map(
-        osc, ("D", jnp.linspace(0.0, 0.1, m)), ("alpha", jnp.linspace(0.1, 10.0, m))
+    fig, ax = jp.bifurcation_diagram(bd)
+    if osc.scales is not None:
+        jp.physical_parameter_axis(ax, osc, "D")
+    summary["figures"]["bifurcation"] = out.figure(fig, names["bifurcation"])
+    summary["data"]["bifurcation"] = out.netcdf(
+        jf.to_dataset(bd, osc=osc, **prov), "bifurcation_D.nc"
     )
-    fig = jp.stability_map_figure(smap)
-    path = jp.save_figure(fig, os.path.join(out, "fig09_D_alpha_map.png"))
-    summary["figures"]["D_alpha_map"] = path
+    steps.update(1)
+
+    # Fig. 9: the f(D, <law field>) map with cond. 1-4
+    m = 41 if quick else 121
+    field = "alpha" if "alpha" in osc.law.parameter_names else osc.law.parameter_names[-1]
+    f0 = _f(osc.parameter(field))
+    fr_rng = (
+        (0.1, 10.0) if field == "alpha" else (0.5 * f0 if f0 else -1.0, 1.5 * f0 if f0 else 1.0)
+    )
+    smap = jf.stability_map(
+        osc, ("D", jnp.linspace(0.0, 0.1, m)), (field, jnp.linspace(*sorted(fr_rng), m))
+    )
+    fig, _ = jp.stability_map_figure(smap)
+    summary["figures"]["D_alpha_map"] = out.figure(fig, names["D_alpha_map"])
+    summary["data"]["stability_map"] = out.netcdf(
+        jf.to_dataset(smap, osc=osc, **prov), "stability_map.nc"
+    )
+    steps.update(1)
+    steps.close()
 
     summary["elapsed_seconds"] = time.perf_counter() - t_start
-    with open(os.path.join(out, "summary.json"), "w") as fh:
-        json.dump(summary, fh, indent=2, default=lambda o: np.asarray(o).tolist())
+    summary["command"] = args.command_line
+    summary["jaxfric_version"] = jf.__version__
+    spath = out.json(summary, "summary.json")
     print("== Output ==")
-    for k, p in summary["figures"].items():
+    for k, p in {**summary["figures"], **summary["data"]}.items():
         print(f"  {k}: {p}")
-    print(f"  summary: {os.path.join(out, 'summary.json')}")
+    print(f"  summary: {spath}")
     print(f"  done in {summary['elapsed_seconds']:.1f} s")
     return 0

@@ -1,0 +1,8 @@
+"""`python -m jaxfric.cli`."""
+
+import sys
+
+from . import main
+
+
+sys.exit(main())
