@@ -133,7 +133,7 @@ def test_killed_run_resumes_without_loss_or_recompute(tmp_path, reference):
             p.kill()
     done_before = sorted(int(f.name) for f in (ck / "labels" / "c").glob("*") if f.name.isdigit())
     assert 2 <= len(done_before) < 8
-    logged = [int(x) for x in (ck / "computed_p0.log").read_text().split()]
+    logged = [int(x) for x in (ck / "labels" / "computed_p0.log").read_text().split()]
     assert set(logged) <= set(done_before)
     osc = jf.BeltOscillator.paper_example(D=0.04)
     bm = jf.basins(osc, jf.basin_grid(osc, (20, 20)), chunk_size=50, checkpoint=ck)

@@ -101,6 +101,12 @@ def load_chunk(folder, i: int, size: int):
     return got
 
 
+def log_path(folder, process: int) -> str:
+    """Text file listing the chunks process `process` labelled (inside the array's folder, so
+    that zarr does not take it for a member of the group)."""
+    return os.path.join(folder, "labels", f"computed_p{process}.log")
+
+
 def save_chunk(folder, i: int, labels) -> None:
     """Write the labels of chunk `i` into the store."""
     arr = _labels(folder)

@@ -593,7 +593,7 @@ def basins(
         t_label += time.perf_counter() - t0
         if folder is not None:
             _checkpoint.save_chunk(folder, i, lab)
-            with open(os.path.join(folder, f"computed_p{pi}.log"), "a") as f:
+            with open(_checkpoint.log_path(folder, pi), "a") as f:
                 f.write(f"{i}\n")
         computed.append(i)
         if on_chunk is not None:
