@@ -245,8 +245,10 @@ def run(args) -> int:
     summary["jaxfric_version"] = jf.__version__
     spath = out.json(summary, "summary.json")
     print("== Output ==")
-    for k, p in {**summary["figures"], **summary["data"]}.items():
+    for k, p in summary["figures"].items():
         print(f"  {k}: {p}")
+    for k, p in summary["data"].items():
+        print(f"  {k} data: {p}")
     print(f"  summary: {spath}")
     print(f"  done in {summary['elapsed_seconds']:.1f} s")
     return 0
