@@ -359,7 +359,7 @@ def test_fit_user_toml_equals_the_library(tmp_path, capsys):
     w = np.linspace(0.02, 2.0, 25)
     mu = 0.25 + 0.15 * np.exp(-2.0 * w) + 0.002 * np.sin(7 * w)
     csv_path = tmp_path / "mu.csv"
-    csv_path.write_text("v [m/s],mu\n" + "".join(f"{a!r},{b!r}\n" for a, b in zip(w, mu)))
+    csv_path.write_text("v [m/s],mu\n" + "".join(f"{float(a)!r},{float(b)!r}\n" for a, b in zip(w, mu)))
     cfg = tmp_path / "user.toml"
     cfg.write_text(USER_TOML)
     out = tmp_path / "fit"
