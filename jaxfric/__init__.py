@@ -64,6 +64,7 @@ from ._basins import (
     UniformSamples as UniformSamples,
     UNRESOLVED as UNRESOLVED,
 )
+from ._cache import enable_compilation_cache as enable_compilation_cache
 from ._fit import (
     compare_laws as compare_laws,
     fit_friction as fit_friction,
