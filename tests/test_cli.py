@@ -583,3 +583,16 @@ def test_a_closed_pipe_ends_quietly():
     rc, _, err = r.stdout.partition("\n")
     assert "Traceback" not in err and "BrokenPipe" not in err, err
     assert int(rc) in (0, 141)
+
+
+def test_compilation_cache_on_by_default_off_with_flag_or_env(monkeypatch, capsys):
+    calls = []
+    monkeypatch.setattr(jf, "enable_compilation_cache", lambda *a, **k: calls.append(1))
+    monkeypatch.delenv("JAXFRIC_NO_CACHE", raising=False)
+    assert main(["config", "show", "--preset", "belt"]) == 0
+    assert calls == [1]
+    assert main(["config", "show", "--preset", "belt", "--no-cache"]) == 0
+    monkeypatch.setenv("JAXFRIC_NO_CACHE", "1")
+    assert main(["config", "show", "--preset", "belt"]) == 0
+    assert calls == [1]
+    capsys.readouterr()

@@ -57,7 +57,8 @@ def _prepare_runtime(args) -> None:
     enable = getattr(jf, "enable_compilation_cache", None)
     if enable is not None:
         try:
-            enable()
+            where = enable()
+            _options.log.debug("compilation cache: %s", where)
         except Exception as e:  # a read-only home must not stop the command
             _options.log.warning("compilation cache not enabled: %s", e)
 
