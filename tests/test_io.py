@@ -159,3 +159,14 @@ def test_a_non_checkpoint_folder_is_refused(belt, tmp_path):
 def test_open_result_missing_file(tmp_path):
     with pytest.raises(ValueError, match="no such file"):
         jf.open_result(tmp_path / "nope.nc")
+
+
+def test_save_basins_sidecar_is_strict_json(belt, tmp_path):
+    osc, att = belt
+    bm = jf.basins(osc, GRID, attractors=att)
+    p = jf.save_basins(bm, tmp_path / "map")
+    text = (tmp_path / "map.json").read_text()
+    meta = json.loads(text, parse_constant=lambda c: pytest.fail(f"invalid JSON constant {c}"))
+    # a grid has no standard error: null
+    assert meta["labels"][str(jf.STICK_SLIP)]["stderr"] is None
+    assert jf.load_basins(p).fractions[jf.STICK_SLIP] == bm.fractions[jf.STICK_SLIP]

@@ -1,5 +1,6 @@
 """Saving and loading basin maps: one `.npz` (arrays + the JSON metadata as a string) and a
-human-readable `.json` sidecar with the same metadata."""
+human-readable `.json` sidecar with the same metadata (strict JSON: missing values are null).
+The self-describing netCDF form is `jaxfric.to_dataset` + `jaxfric.save_result`."""
 
 from __future__ import annotations
 
@@ -55,6 +56,25 @@ def _metadata(bm: BasinMap) -> dict:
     }
 
 
+def _strict(obj):
+    """`obj` with NaN/inf as None and numpy scalars/arrays as plain Python (strict JSON)."""
+    if isinstance(obj, dict):
+        return {str(k): _strict(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_strict(v) for v in obj]
+    if isinstance(obj, (bool, np.bool_, str, type(None))):
+        return bool(obj) if isinstance(obj, np.bool_) else obj
+    a = np.asarray(obj)
+    if a.ndim > 0:
+        return _strict(a.tolist())
+    if a.dtype.kind in "iu":
+        return int(a)
+    if a.dtype.kind == "b":
+        return bool(a)
+    x = float(a)
+    return x if np.isfinite(x) else None
+
+
 def save_basins(bm: BasinMap, path) -> str:
     """Write `bm` to `path` (`.npz` added if missing) plus a `.json` sidecar; atomic writes.
 
@@ -68,7 +88,7 @@ def save_basins(bm: BasinMap, path) -> str:
     folder = os.path.dirname(path)
     if folder:
         os.makedirs(folder, exist_ok=True)
-    meta = json.dumps(_metadata(bm), indent=1, default=float)
+    meta = json.dumps(_strict(_metadata(bm)), indent=1, allow_nan=False)
     arrays = {"labels": bm.labels, "metadata": np.array(meta)}
     if bm.kind == "grid":
         arrays["xg"], arrays["vg"] = bm.xg, bm.vg
