@@ -383,11 +383,11 @@ def test_fit_user_toml_equals_the_library(tmp_path, capsys):
 @pytest.mark.slow
 def test_bifurcation_belt_and_user_toml_equal_the_library(tmp_path, capsys):
     out = tmp_path / "bif"
-    args = ["bifurcation", "--preset", "belt", "--range", "D=0.03:0.05:5", "--out", str(out)]
+    args = ["bifurcation", "--preset", "belt", "--range", "D=0.02:0.04:5", "--out", str(out)]
     assert main(args) == 0
     capsys.readouterr()
     osc = _belt()
-    bd = jf.numerical_bifurcation_diagram(osc.replace(D=0.04), "D", (0.03, 0.05), n=5)
+    bd = jf.numerical_bifurcation_diagram(osc.replace(D=0.03), "D", (0.02, 0.04), n=5)
     ds = jf.open_result(out / "bifurcation_D.nc")
     np.testing.assert_allclose(ds["stick_slip_period"].values,
                                np.asarray(bd.stick_slip.cycles.period), rtol=1e-12)
@@ -596,3 +596,37 @@ def test_compilation_cache_on_by_default_off_with_flag_or_env(monkeypatch, capsy
     assert main(["config", "show", "--preset", "belt"]) == 0
     assert calls == [1]
     capsys.readouterr()
+
+
+class _FakeTTY:
+    def __init__(self):
+        import io
+
+        self.buf = io.StringIO()
+
+    def isatty(self):
+        return True
+
+    def write(self, s):
+        return self.buf.write(s)
+
+    def flush(self):
+        pass
+
+
+def test_progress_bars_only_on_a_terminal_and_not_with_quiet(monkeypatch):
+    import argparse
+
+    from jaxfric.cli import _options
+
+    for quiet, tty, shown in ((False, True, True), (True, True, False), (False, False, False)):
+        fake = _FakeTTY()
+        if not tty:
+            fake.isatty = lambda: False
+        monkeypatch.setattr(sys, "stderr", fake)
+        with _options.bar(argparse.Namespace(quiet=quiet), 3, "labelling chunks", "chunk") as b:
+            b.update(3)
+        with _options.phase(argparse.Namespace(quiet=quiet), "attractor search"):
+            pass
+        text = fake.buf.getvalue()
+        assert ("labelling chunks" in text and "attractor search" in text) == shown, text

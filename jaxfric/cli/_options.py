@@ -386,13 +386,15 @@ def oscillator(args, **kw):
 
 def spec_record(spec: dict) -> dict:
     """The specification as stored in result files: canonical keys and the full law."""
-    law = build_law(spec)
     if spec["units"] == "physical":
         osc = physical_values(spec)
     else:
         osc = {k: spec["oscillator"][k] for k in ("D", "V0")}
     lawd = {"name": spec["law"]["name"]}
-    lawd.update({k: float(v) for k, v in law.parameters().items()})
+    try:
+        lawd.update({k: float(v) for k, v in build_law(spec).parameters().items()})
+    except CliError:  # `fit`: the law is the one being fitted, its parameters still unknown
+        lawd.update({k: v for k, v in spec["law"].items() if k != "name"})
     return {"units": spec["units"], "oscillator": osc, "law": lawd}
 
 
@@ -522,7 +524,7 @@ def progress_enabled(args) -> bool:
 
 def bar(args, total, desc: str, unit: str = "it"):
     """A tqdm bar on stderr (disabled when stderr is not a terminal or with --quiet)."""
-    from tqdm.auto import tqdm
+    from tqdm import tqdm
 
     return tqdm(
         total=total,
