@@ -5,6 +5,7 @@ Calls only public jaxfric functions.
 
 from __future__ import annotations
 
+import argparse
 import math
 
 import numpy as np
@@ -44,6 +45,9 @@ def register(subparsers) -> None:
         "--amax", type=float, default=2.0, help="largest amplitude searched, in units of V0 (2)"
     )
     o.add_common(p, files=False, figures=False)
+    p.add_argument(
+        "--units", choices=("physical", "dimensionless"), dest="old_units", help=argparse.SUPPRESS
+    )
     p.set_defaults(func=run)
 
 
@@ -156,6 +160,13 @@ def _text(res) -> str:
 
 def run(args) -> int:
     osc, spec = o.oscillator(args)
+    if args.old_units is not None:
+        o.log.warning("analyze --units is deprecated; the units follow from the parameters")
+        if args.old_units != spec["units"]:
+            raise o.CliError(
+                f"--units {args.old_units}: the parameters given are {spec['units']} "
+                f"({sorted(spec['oscillator'])})"
+            )
     if not (math.isfinite(args.amax) and args.amax > 0):
         raise o.CliError(f"--amax must be a positive number (in units of V0), got {args.amax:g}")
     try:

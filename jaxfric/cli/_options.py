@@ -361,7 +361,8 @@ def build_law(spec: dict):
     try:
         return jf.law_from_name(name, **law)
     except (ValueError, TypeError) as e:
-        raise CliError(f"law {name}: {e}") from None
+        msg = str(e)
+        raise CliError(msg if msg.startswith("law") else f"law {name!r}: {msg}") from None
 
 
 def build_oscillator(spec: dict):

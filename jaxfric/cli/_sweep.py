@@ -128,7 +128,9 @@ def run(args) -> int:
         "command": args.command_line,
         "jaxfric_version": jf.__version__,
     }
-    fig, _ = jp.basin_sweep_figure(sw)
+    fig, ax = jp.basin_sweep_figure(sw)
+    if osc.scales is not None:
+        jp.physical_parameter_axis(ax, osc, name)
     paths = [
         out.netcdf(ds, f"{stem}.nc"),
         out.json(data, f"{stem}.json"),
