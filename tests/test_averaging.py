@@ -535,7 +535,7 @@ def test_cli_analyze_toml_and_dimensionless(tmp_path, capsys):
     [
         (["--law", "foo", "--D", "0.1", "--V0", "1"], "unknown friction law"),
         (["--D", "0.1", "--V0", "1"], "no friction law"),
-        (["--paper", "--V0", "0.3"], "not V0"),
+        (["--paper", "--v0", "1", "--V0", "0.3"], "not both"),
         (["--law", "exponential", "--law-param", "alpha", "--D", "0.1", "--V0", "1"], "NAME=VALUE"),
         (
             ["--law", "exponential", "--law-param", "beta=1", "--D", "0.1", "--V0", "1"],
