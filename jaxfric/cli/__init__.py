@@ -12,6 +12,8 @@ import os
 import shlex
 import sys
 
+import jaxfric as jf
+
 from . import (
     _analyze,
     _basins,
@@ -28,13 +30,11 @@ COMMAND_MODULES = (_analyze, _basins, _sweep, _bifurcation, _fit, _demo, _config
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from jaxfric import __version__
-
     p = argparse.ArgumentParser(
         prog="jaxfric",
         description="Friction-induced vibration of the mass-on-a-belt oscillator.",
     )
-    p.add_argument("--version", action="version", version=f"jaxfric {__version__}")
+    p.add_argument("--version", action="version", version=f"jaxfric {jf.__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for mod in COMMAND_MODULES:
         mod.register(sub)
@@ -52,8 +52,6 @@ def _prepare_runtime(args) -> None:
     if getattr(args, "no_cache", False) or off:
         _options.log.debug("compilation cache off")
         return
-    import jaxfric as jf
-
     enable = getattr(jf, "enable_compilation_cache", None)
     if enable is not None:
         try:

@@ -201,7 +201,7 @@ def summary(bm, spec, args) -> dict:
 
 
 def figure(args, bm, osc):
-    import jaxfric.plot as jp
+    import jaxfric.plot as jp  # imports pyplot: only after main() selected Agg
 
     fig, ax = jp.basin_map_figure(bm)
     if osc.scales is not None:

@@ -107,7 +107,7 @@ def _write_csvs(bd, name, stem_paths):
 
 
 def run(args) -> int:
-    import jaxfric.plot as jp
+    import jaxfric.plot as jp  # imports pyplot: only after main() selected Agg
 
     o.check_dpi(args)
     osc, spec = o.oscillator(args)

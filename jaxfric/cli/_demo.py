@@ -79,7 +79,7 @@ def run(args) -> int:
     import jax.numpy as jnp
     import matplotlib.pyplot as plt
 
-    import jaxfric.plot as jp
+    import jaxfric.plot as jp  # imports pyplot: only after main() selected Agg
 
     t_start = time.perf_counter()
     o.check_dpi(args)

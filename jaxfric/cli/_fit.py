@@ -127,7 +127,7 @@ def _aliases(args) -> None:
 
 
 def run(args) -> int:
-    import jaxfric.plot as jplot
+    import jaxfric.plot as jplot  # imports pyplot: only after main() selected Agg
 
     _aliases(args)
     o.check_dpi(args)

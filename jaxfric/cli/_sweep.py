@@ -81,7 +81,7 @@ def _values(args, osc, spec):
 def run(args) -> int:
     import jax
 
-    import jaxfric.plot as jp
+    import jaxfric.plot as jp  # imports pyplot: only after main() selected Agg
 
     _basins.check_states(args)
     o.check_dpi(args)

@@ -6,6 +6,7 @@ import numpy as np
 from matplotlib.colors import BoundaryNorm, ListedColormap
 from matplotlib.patches import Patch
 
+from .. import averaging, label_name, SLIDING_CYCLE
 from ._common import new_axes
 
 
@@ -19,8 +20,6 @@ _CYCLE_COLORS = ["#a1d99b", "#c994c7", "#fee391", "#9e9ac8", "#fc9272", "#74c476
 
 
 def _color(label):
-    from .._basins._codes import SLIDING_CYCLE
-
     if label >= SLIDING_CYCLE:
         return _CYCLE_COLORS[(label - SLIDING_CYCLE) % len(_CYCLE_COLORS)]
     return _COLORS[label]
@@ -38,8 +37,6 @@ def basin_map_figure(bm, ax=None, *, averaged: bool = True, cycles: bool = True,
 
     **Returns:** `(fig, ax)`: the matplotlib figure and axes.
     """
-    from .._basins._codes import label_name
-
     fig, ax = new_axes(ax)
     labs = sorted(set(np.unique(bm.labels).tolist()))
     att = bm.attractors
@@ -83,8 +80,6 @@ def basin_map_figure(bm, ax=None, *, averaged: bool = True, cycles: bool = True,
             ax.plot(o[:, 0], o[:, 1], "-", color="saddlebrown", lw=1.2, label="stick-slip cycle")
     if averaged:
         try:
-            from .._averaging import averaging
-
             av = averaging(bm.osc)
             th = np.linspace(0, 2 * np.pi, 200)
             first = True
@@ -127,8 +122,6 @@ def basin_sweep_figure(sw, ax=None):
 
     **Returns:** `(fig, ax)`: the matplotlib figure and axes.
     """
-    from .._basins._codes import label_name
-
     fig, ax = new_axes(ax)
     x = sw.values
     for k, c in enumerate(sw.label_codes):
