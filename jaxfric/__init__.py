@@ -65,6 +65,7 @@ from ._basins import (
     UniformSamples as UniformSamples,
     UNRESOLVED as UNRESOLVED,
 )
+from ._cache import enable_compilation_cache as enable_compilation_cache
 from ._fit import (
     compare_laws as compare_laws,
     fit_friction as fit_friction,
@@ -108,6 +109,11 @@ from ._integrate import (
     smooth_sign as smooth_sign,
     Solution as Solution,
     STICK as STICK,
+)
+from ._io import (
+    open_result as open_result,
+    save_result as save_result,
+    to_dataset as to_dataset,
 )
 from ._orbits import (
     continue_cycles as continue_cycles,

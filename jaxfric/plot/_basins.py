@@ -6,6 +6,7 @@ import numpy as np
 from matplotlib.colors import BoundaryNorm, ListedColormap
 from matplotlib.patches import Patch
 
+from .. import averaging, label_name, SLIDING_CYCLE
 from ._common import new_axes
 
 
@@ -19,8 +20,6 @@ _CYCLE_COLORS = ["#a1d99b", "#c994c7", "#fee391", "#9e9ac8", "#fc9272", "#74c476
 
 
 def _color(label):
-    from .._basins._codes import SLIDING_CYCLE
-
     if label >= SLIDING_CYCLE:
         return _CYCLE_COLORS[(label - SLIDING_CYCLE) % len(_CYCLE_COLORS)]
     return _COLORS[label]
@@ -36,10 +35,8 @@ def basin_map_figure(bm, ax=None, *, averaged: bool = True, cycles: bool = True,
     - `bm`: a [`jaxfric.BasinMap`][] (grid, samples or states).
     - `ax`: optional matplotlib axes. `averaged`, `cycles`, `legend`: what to overlay.
 
-    **Returns:** the matplotlib `Figure`.
+    **Returns:** `(fig, ax)`: the matplotlib figure and axes.
     """
-    from .._basins._codes import label_name
-
     fig, ax = new_axes(ax)
     labs = sorted(set(np.unique(bm.labels).tolist()))
     att = bm.attractors
@@ -83,8 +80,6 @@ def basin_map_figure(bm, ax=None, *, averaged: bool = True, cycles: bool = True,
             ax.plot(o[:, 0], o[:, 1], "-", color="saddlebrown", lw=1.2, label="stick-slip cycle")
     if averaged:
         try:
-            from .._averaging import averaging
-
             av = averaging(bm.osc)
             th = np.linspace(0, 2 * np.pi, 200)
             first = True
@@ -116,7 +111,7 @@ def basin_map_figure(bm, ax=None, *, averaged: bool = True, cycles: bool = True,
             handles.append(Patch(color=_color(c)))
             names.append(f"{label_name(c)} {100 * bm.fraction(c):.1f}%")
         ax.legend(handles, names, fontsize=7, loc="lower left", framealpha=0.85)
-    return fig
+    return fig, ax
 
 
 def basin_sweep_figure(sw, ax=None):
@@ -125,10 +120,8 @@ def basin_sweep_figure(sw, ax=None):
 
     **Arguments:** `sw`: a [`jaxfric.BasinSweep`][]; `ax`: optional axes.
 
-    **Returns:** the matplotlib `Figure`.
+    **Returns:** `(fig, ax)`: the matplotlib figure and axes.
     """
-    from .._basins._codes import label_name
-
     fig, ax = new_axes(ax)
     x = sw.values
     for k, c in enumerate(sw.label_codes):
@@ -155,4 +148,4 @@ def basin_sweep_figure(sw, ax=None):
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = ax2.get_legend_handles_labels()
     ax.legend(h1 + h2, l1 + l2, fontsize=7, loc="center right")
-    return fig
+    return fig, ax
