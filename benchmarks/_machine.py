@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import importlib.metadata
+import math
+import os
 import platform
+import subprocess
+import time
 
 
 def cpu_model(default: str | None = None) -> str:
@@ -15,3 +20,111 @@ def cpu_model(default: str | None = None) -> str:
     except OSError:
         pass
     return platform.processor() if default is None else default
+
+
+def load_average() -> list[float]:
+    """The 1, 5 and 15 minute load averages (empty if the OS does not report them)."""
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        return []
+
+
+def git_commit(path: str | None = None) -> dict:
+    """Commit hash, branch and whether the checkout has uncommitted changes (a result from a
+    dirty tree cannot be reproduced from the hash alone)."""
+    where = path or os.path.dirname(os.path.abspath(__file__))
+
+    def git(*args):
+        try:
+            p = subprocess.run(
+                ["git", *args], cwd=where, capture_output=True, text=True, timeout=20
+            )
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return p.stdout.strip() if p.returncode == 0 else None
+
+    status = git("status", "--porcelain", "--untracked-files=no")
+    return {
+        "commit": git("rev-parse", "HEAD"),
+        "branch": git("rev-parse", "--abbrev-ref", "HEAD"),
+        "dirty": None if status is None else bool(status),
+    }
+
+
+def versions(*names: str) -> dict:
+    """Python and the installed versions of the named distributions (None if absent)."""
+    out = {"python": platform.python_version()}
+    for n in names:
+        try:
+            out[n] = importlib.metadata.version(n)
+        except importlib.metadata.PackageNotFoundError:
+            out[n] = None
+    return out
+
+
+def machine() -> dict:
+    """CPU model, core counts, memory and platform of this machine."""
+    mem = None
+    try:
+        with open("/proc/meminfo") as f:
+            mem = f.readline().split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return {
+        "cpu_model": cpu_model("?"),
+        "nproc": os.cpu_count(),
+        "affinity_cpus": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
+        "mem_total": mem,
+        "platform": platform.platform(),
+    }
+
+
+def vm_hwm_mb() -> float:
+    """Peak resident set of this process image (VmHWM of /proc/self/status, MB). Unlike
+    `ru_maxrss`, which Linux carries over `execve` from the forking parent, it starts afresh
+    in a child process."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return float("nan")
+
+
+def run_record(*dist_names: str) -> dict:
+    """What every result JSON starts with: commit, machine, versions, load and time at start.
+    Call `finish_record` on it at the end."""
+    return {
+        "git": git_commit(),
+        "machine": machine(),
+        "versions": versions(*dist_names),
+        "loadavg_start": load_average(),
+        "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+
+
+def finish_record(rec: dict) -> dict:
+    """Add load and time at the end to a `run_record`."""
+    rec["loadavg_end"] = load_average()
+    rec["finished_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    return rec
+
+
+def ratio(numerator: dict, denominator: dict, key: str, **extra) -> dict:
+    """A ratio stored with the two measurements it divides: `numerator[key] /
+    denominator[key]`, both dicts kept whole (name, settings, states, seconds, ...). The
+    value is None if either side is missing, failed or not finite."""
+    a, b = numerator.get(key), denominator.get(key)
+    ok = (
+        a is not None
+        and b is not None
+        and all(m.get("valid", True) for m in (numerator, denominator))
+        and math.isfinite(a)
+        and math.isfinite(b)
+        and b != 0
+    )
+    return {"value": a / b if ok else None, "of": key, "numerator": numerator,
+            "denominator": denominator, **extra}

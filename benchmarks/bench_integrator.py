@@ -1,37 +1,38 @@
-"""The batched integrator `jf.simulate`: throughput, accuracy, compile time, memory, devices.
+"""The batched integrator `jf.simulate`: throughput against the fastest plain scan, accuracy and
+cost against diffrax and scipy on the same states, compile time, memory, devices.
 
-All measurements are taken in ONE run on the same inputs: the paper example at D = 0.03
-(steady sliding unstable, every trajectory ends in stick-slip) and initial states drawn
-uniformly over the phase-plane box `xi in xi_S +- 1.5`, `xi' in [-1.5, 1.5]`, seed 0; every
-subset below is a prefix of the same state array.
+Every number comes from ONE run. Inputs: the paper example at D = 0.03 (steady sliding
+unstable, every trajectory ends in stick-slip) and initial states drawn uniformly over
+`xi in xi_S +- 1.5`, `xi' in [-1.5, 1.5]`, seed 0; every subset is a prefix of the same array.
+Rates are trajectory-steps per second, `N * (t1 / dt) / run_seconds` (the nominal fixed-step
+count; event sub-steps of the exact switch are extra work it has to absorb).
 
-1. Throughput scan (horizon `t1_scan`, dt = 0.01, final state only): trajectory-steps per
-   second, `N * (t1_scan / dt) / run_seconds` (nominal fixed-step count; event sub-steps of the
-   exact switch are extra work it has to absorb), for N = 1e2 ... 1e6, float32 and float64,
-   - `exact`:   jf.simulate(switch="exact")  (the default: Filippov, located events, analytic stick)
-   - `smooth`:  jf.simulate(switch="smooth", eps)
-   - `ceiling`: a plain structure-of-arrays `lax.scan` RK4 of the same smoothed model written
-                here (no clocks, modes, statistics or checks): the speed ceiling.
-   Both jaxfric and the ceiling process N in the same balanced chunks (<= 65536 lanes).
-   Compile time = first call - best of the repeated calls. The N = 1e6 points run in a
-   subprocess each, which also reports its peak RSS (`ru_maxrss`).
-2. Accuracy and peers (horizon `t1_acc`, several stick phases per trajectory, float64):
-   error of the final state against a tight reference (scipy DOP853, rtol 1e-12, event-driven
-   with analytic stick phases; cross-checked against jf.simulate DP5 at dt = 1e-3) and cost per
-   trajectory of
-   - jaxfric exact (RK4 and DP5, dt = 0.01; float32 too), smooth, the ceiling;
-   - jaxfric exact at coarser steps (RK4, DP5): for each peer setting, the cheapest jaxfric
-     setting at least as accurate as the peer gives the "equal or better accuracy" speedup;
-   - (b) diffrax `jax.vmap` over `diffeqsolve`, Tsit5 + PIDController, sign(w) -> tanh(w/eps),
-     the loosest setting on all states, the tighter ones on a prefix subset, extrapolated per
-     trajectory (the vmapped loop runs until its slowest lane is done);
-   - (c) scipy `solve_ivp` with a terminal event on w = 0 and a Python stick/slip loop, one
-     trajectory at a time, on a small subset, extrapolated per trajectory.
-3. Devices: a subprocess with `XLA_FLAGS=--xla_force_host_platform_device_count=2` times
-   jf.simulate with `devices=1` and `devices=2` on the same states.
+1. Target (issue 12): N = 65536 and 262144, t1 = 5, dt = 0.01, final state only, float64 and
+   float32: `jf.simulate(switch="exact")` against the CEILING, the fastest of four plain
+   structure-of-arrays `lax.scan` RK4 integrators of the smoothed model written here (sign as
+   `tanh(w/eps)` or as the cubic C^1 sign of `jf.smooth_sign`; one call on all N, or balanced
+   chunks of <= 65536 lanes). All methods run on the same states, interleaved, best of repeats.
+2. Scan: N = 1e2 ... 1e5 in process (exact, smooth, both plain-scan signs), N = 1e6 in one
+   subprocess per point whose peak memory is its own VmHWM (/proc/self/status).
+3. Accuracy and peers (t1 = 30, several stick phases per trajectory, float64). Error = max over
+   the reference states of max(|dxi|, |dxi'|) at t1 against scipy DOP853 rtol 1e-12 with a
+   terminal event on w = 0, the stick test and analytic stick phases. Every method of a tier is
+   timed on ALL states of that tier (no per-trajectory extrapolation):
+   - tier "vector" (n_vector states): jaxfric exact RK4/DP5 at several dt, smooth, float32;
+     diffrax `jax.vmap(diffeqsolve)` Tsit5 + PID with `tanh(w/eps)` (as pyBasin does); diffrax
+     with `diffrax.Event` locating w = 0 exactly inside a stick/slip restart loop
+     (`lax.while_loop` around `diffeqsolve`, analytic stick phases), vmapped. Each compiled and
+     warmed at the shape it is timed on.
+   - tier "scipy" (n_scipy states): the same jaxfric settings and scipy `solve_ivp` with
+     events and a Python stick/slip loop, one trajectory at a time.
+   A run counts only if every trajectory succeeded and is finite. "At equal or better accuracy"
+   pairs each valid peer setting with the cheapest valid jaxfric setting of the same tier whose
+   error is not larger; every ratio is stored with both measurements.
+4. Devices: a subprocess with `XLA_FLAGS=--xla_force_host_platform_device_count=2` times the
+   exact switch with `devices=1` and `devices=2` on the same states.
 
-The machine is shared: ratios are measured in one run, interleaved (best of repeats), and the
-load average is recorded at start and end.
+The machine is shared: ratios are measured in one run, interleaved (best of repeats); the
+commit, machine, versions and the load average at start and end are stored with the results.
 
     python benchmarks/bench_integrator.py            # full run  -> results/integrator.json
     python benchmarks/bench_integrator.py --quick    # CI size   -> results/integrator_quick.json
@@ -40,12 +41,9 @@ load average is recorded at start and end.
 from __future__ import annotations
 
 import argparse
-import importlib.metadata
 import json
 import math
 import os
-import platform
-import resource
 import subprocess
 import sys
 import time
@@ -60,8 +58,8 @@ import equinox as eqx
 import jax.lax as lax
 import jax.numpy as jnp
 import numpy as np
-import scipy
-from _machine import cpu_model
+import optimistix as optx
+from _machine import finish_record, ratio, run_record, vm_hwm_mb
 from scipy.integrate import solve_ivp
 
 import jaxfric as jf
@@ -73,7 +71,9 @@ DT = 0.01
 EPS_SMOOTH = 0.01  # smoothed switch width: RK4 at dt = 0.01 is stable for eps >~ 0.003
 CHUNK = 65536
 SEED = 0
-DTYPES = {"float32": jnp.float32, "float64": jnp.float64}
+DTYPES = {"float64": jnp.float64, "float32": jnp.float32}
+DISTS = ("jax", "jaxlib", "diffrax", "equinox", "optimistix", "numpy", "scipy")
+PLAIN_VARIANTS = ("tanh chunked", "tanh unchunked", "cubic chunked", "cubic unchunked")
 
 
 # ====================================================================== inputs
@@ -86,10 +86,9 @@ def make_states(n):
     osc = make_osc()
     xs = float(osc.steady_state())
     rng = np.random.default_rng(SEED)
-    # draw in blocks so that a prefix does not depend on the total size
     out = []
     left = n
-    while left > 0:
+    while left > 0:  # blocks, so that a prefix does not depend on the total size
         m = min(left, 1 << 16)
         u = rng.uniform(size=(1 << 16, 2))[:m]
         out.append(np.stack([xs - 1.5 + 3.0 * u[:, 0], -1.5 + 3.0 * u[:, 1]], -1))
@@ -98,45 +97,54 @@ def make_states(n):
 
 
 def chunk_for(n):
-    """Balanced chunks of at most CHUNK lanes (no padding waste), used by every method."""
+    """Balanced chunks of at most CHUNK lanes (little padding), even for two devices."""
     k = -(-n // CHUNK)
     c = -(-n // k)
-    return c + (c % 2)  # even, so that two devices split it
+    return c + (c % 2)
 
 
-# ====================================================================== methods
-def simulate_fn(osc, y0, t1, switch, *, solver="rk4", dt=DT, devices=None):
-    chunk = chunk_for(y0.shape[0])
-    kw = dict(dt=dt, switch=switch, eps=EPS_SMOOTH, solver=solver, chunk_size=chunk)
+# ====================================================================== jaxfric
+def simulate_fn(osc, y0, t1, switch, *, solver="rk4", dt=DT, chunk_size=None, devices=None):
+    """jf.simulate as a user calls it (default chunking unless given)."""
+    kw = dict(dt=dt, switch=switch, eps=EPS_SMOOTH, solver=solver)
+    if chunk_size is not None:
+        kw["chunk_size"] = chunk_size
     if devices is not None:
         kw["devices"] = devices
 
     def run():
-        sol = jf.simulate(osc, y0, t1, **kw)
-        return jax.block_until_ready(sol)
+        return jax.block_until_ready(jf.simulate(osc, y0, t1, **kw))
 
     return run
 
 
-def make_ceiling(osc, dtype, t1, dt=DT, eps=EPS_SMOOTH):
-    """Plain SoA lax.scan RK4 of the smoothed model (cubic C^1 sign of width eps, as
-    jf.smooth_sign), friction law written out here: mu(w) = mu_inf + dmu exp(-alpha w)."""
+# ====================================================================== plain scans (ceiling)
+def make_plain_scan(osc, dtype, t1, variant, dt=DT, eps=EPS_SMOOTH):
+    """A plain structure-of-arrays `lax.scan` RK4 of the smoothed model, nothing else (no
+    clocks, modes, statistics or checks). `variant` = "<sign> <chunking>": sign `tanh` is
+    tanh(w/eps), `cubic` the C^1 cubic of `jf.smooth_sign` (sign(w) outside |w| < eps);
+    `chunked` runs balanced chunks of <= 65536 lanes, `unchunked` one call on all lanes."""
+    sign, chunking = variant.split()
     law = osc.law
     D, V0 = (jnp.asarray(float(x), dtype) for x in (osc.D, osc.V0))
     mu_inf, dmu, alpha = (jnp.asarray(float(x), dtype) for x in (law.mu_inf, law.dmu, law.alpha))
     h = jnp.asarray(dt, dtype)
+    inv_eps = jnp.asarray(1.0 / eps, dtype)
     n_steps = int(round(t1 / dt))
 
     def accel(x, v):
         w = V0 - v
-        u = w / eps
-        inside = jnp.abs(u) < 1
-        ui = jnp.where(inside, u, 0.0)
-        sgn = jnp.where(inside, 1.5 * ui - 0.5 * ui**3, jnp.sign(w))
+        if sign == "tanh":
+            sgn = jnp.tanh(w * inv_eps)
+        else:
+            u = w * inv_eps
+            inside = jnp.abs(u) < 1
+            ui = jnp.where(inside, u, 0.0)
+            sgn = jnp.where(inside, 1.5 * ui - 0.5 * ui**3, jnp.sign(w))
         return -2 * D * v - x + sgn * (mu_inf + dmu * jnp.exp(-alpha * jnp.abs(w)))
 
     @jax.jit
-    def run_chunk(x, v):
+    def run_lanes(x, v):
         def step(c, _):
             x, v = c
             k1x, k1v = v, accel(x, v)
@@ -154,22 +162,32 @@ def make_ceiling(osc, dtype, t1, dt=DT, eps=EPS_SMOOTH):
         return x, v
 
     def run_on(y0):
-        chunk = chunk_for(y0.shape[0])
+        n = y0.shape[0]
+        if chunking == "unchunked":
+            x, v = run_lanes(y0[:, 0], y0[:, 1])
+            return jax.block_until_ready(jnp.stack([x, v], -1))
+        chunk = chunk_for(n)
         outs = []
-        for s in range(0, y0.shape[0], chunk):
+        for s in range(0, n, chunk):
             part = y0[s : s + chunk]
             m = part.shape[0]
             if m < chunk:
                 part = jnp.concatenate([part, jnp.broadcast_to(part[:1], (chunk - m, 2))])
-            x, v = run_chunk(part[:, 0], part[:, 1])
+            x, v = run_lanes(part[:, 0], part[:, 1])
             outs.append(jnp.stack([x[:m], v[:m]], -1))
         return jax.block_until_ready(jnp.concatenate(outs) if len(outs) > 1 else outs[0])
 
     return run_on
 
 
-def diffrax_fn(osc, t1, eps, rtol, atol, max_steps=1_000_000):
-    """(b) the peers' way: vmap over diffeqsolve, Tsit5 + PID, tanh-regularised switch."""
+# ====================================================================== peers
+def _exp_clamped(z):
+    # trial points of an adaptive step may overshoot the stick line: no overflow there
+    return jnp.exp(jnp.minimum(z, 50.0))
+
+
+def diffrax_tanh_fn(osc, t1, eps, rtol, atol, max_steps=1_000_000):
+    """diffrax the way pyBasin uses it: vmap over diffeqsolve, Tsit5 + PID, sign -> tanh."""
     law = osc.law
     D, V0 = float(osc.D), float(osc.V0)
 
@@ -206,8 +224,93 @@ def diffrax_fn(osc, t1, eps, rtol, atol, max_steps=1_000_000):
     return lambda y0: jax.block_until_ready(solve(y0))
 
 
+def diffrax_event_fn(osc, t1, rtol, atol, max_phases=64, max_steps=200_000):
+    """diffrax with the exact switch: each slip phase is one `diffeqsolve` of the smooth slip
+    field (sign fixed) that stops at w = 0, located by `diffrax.Event` with a Newton root
+    finder on the dense output; there the stick test decides stick (analytic phase
+    xi' = V0 until xi + 2 D V0 = mu(0)) or reversal. A `lax.while_loop` over phases, vmapped."""
+    law = osc.law
+    D, V0 = float(osc.D), float(osc.V0)
+    mu_inf, dmu, alpha = float(law.mu_inf), float(law.dmu), float(law.alpha)
+    mu0 = mu_inf + dmu
+    xi_exit = mu0 - 2 * D * V0
+
+    def f(t, y, s):
+        xi, v = y
+        w = V0 - v
+        return (v, -2 * D * v - xi + s * (mu_inf + dmu * _exp_clamped(-alpha * s * w)))
+
+    term = diffrax.ODETerm(f)
+    event = diffrax.Event(
+        lambda t, y, args, **kw: args * (V0 - y[1]),
+        root_finder=optx.Newton(rtol=1e-13, atol=1e-13),
+        direction=False,  # slip speed s w falls through zero
+    )
+    ok_codes = (diffrax.RESULTS.successful, diffrax.RESULTS.event_occurred)
+
+    def mode_at_zero(xi):
+        r = xi + 2 * D * V0
+        return jnp.where(jnp.abs(r) <= mu0, 0, jnp.where(r > mu0, 1, -1))
+
+    def one(y):
+        xi, v = y[0], y[1]
+        w = V0 - v
+        mode = jnp.where(w > 0, 1, jnp.where(w < 0, -1, mode_at_zero(xi)))
+
+        def cond(c):
+            t, xi, v, mode, k, ok, steps = c
+            return (t < t1) & (k < max_phases) & ok
+
+        def body(c):
+            t, xi, v, mode, k, ok, steps = c
+            # stick: analytic, up to the exit or t1
+            t_exit = t + (xi_exit - xi) / V0
+            st_t = jnp.minimum(t_exit, t1)
+            st_xi = jnp.where(t_exit >= t1, xi + V0 * (t1 - t), xi_exit)
+            # slip: integrate the smooth field until w = 0 or t1 (a no-op span while stuck)
+            s = jnp.where(mode == 0, 1.0, mode.astype(float))
+            t_start = jnp.where(mode == 0, t1, t)
+            sol = diffrax.diffeqsolve(
+                term,
+                diffrax.Tsit5(),
+                t_start,
+                t1,
+                DT,
+                (xi, v),
+                args=s,
+                stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
+                max_steps=max_steps,
+                saveat=diffrax.SaveAt(t1=True),
+                event=event,
+                throw=False,
+            )
+            hit = jnp.any(jnp.asarray(sol.event_mask))
+            sl_t = sol.ts[-1]
+            sl_xi = sol.ys[0][-1]
+            sl_v = jnp.where(hit, V0, sol.ys[1][-1])
+            sl_mode = jnp.where(hit, jnp.where(mode_at_zero(sl_xi) == 0, 0, -mode), mode)
+            sl_ok = (sol.result == ok_codes[0]) | (sol.result == ok_codes[1])
+            stuck = mode == 0
+            return (
+                jnp.where(stuck, st_t, sl_t),
+                jnp.where(stuck, st_xi, sl_xi),
+                jnp.where(stuck, V0, sl_v),
+                jnp.where(stuck, jnp.where(t_exit >= t1, 0, 1), sl_mode),
+                k + 1,
+                ok & (stuck | sl_ok),
+                steps + jnp.where(stuck, 0, sol.stats["num_steps"]),
+            )
+
+        c0 = (jnp.asarray(0.0), xi, v, mode, 0, jnp.asarray(True), 0)
+        t, xi, v, mode, k, ok, steps = lax.while_loop(cond, body, c0)
+        return jnp.stack([xi, jnp.where(mode == 0, V0, v)]), steps, ok & (t >= t1)
+
+    solve = eqx.filter_jit(jax.vmap(one))
+    return lambda y0: jax.block_until_ready(solve(y0))
+
+
 def scipy_event_driven(osc, y0, t1, *, method, rtol, atol):
-    """(c) and the reference: solve_ivp on the smooth slip field with a terminal event on
+    """scipy and the reference: solve_ivp on the smooth slip field with a terminal event on
     w = 0, the stick test there, analytic stick phases (xi' = V0 until xi + 2 D V0 = mu(0))."""
     D, V0 = float(osc.D), float(osc.V0)
     law = osc.law
@@ -238,13 +341,8 @@ def scipy_event_driven(osc, y0, t1, *, method, rtol, atol):
         s = float(mode)
 
         def f(tt, y, s=s):
-            return [
-                y[1],
-                -2 * D * y[1]
-                - y[0]
-                # (trial points past the event may have s w << 0: clamp against overflow)
-                + s * (mu_inf + dmu * math.exp(min(-alpha * s * (V0 - y[1]), 700.0))),
-            ]
+            z = min(-alpha * s * (V0 - y[1]), 700.0)  # trial points past the event: no overflow
+            return [y[1], -2 * D * y[1] - y[0] + s * (mu_inf + dmu * math.exp(z))]
 
         def ev(tt, y, s=s):
             return s * (V0 - y[1])
@@ -256,8 +354,7 @@ def scipy_event_driven(osc, y0, t1, *, method, rtol, atol):
         if sol.status == 1:
             t = float(sol.t_events[0][0])
             xi, v = float(sol.y_events[0][0][0]), V0
-            m = at_zero(xi)
-            if m == 0:
+            if at_zero(xi) == 0:
                 n_sticks += 1
                 first_stick = min(first_stick, t)
                 mode = 0
@@ -272,16 +369,9 @@ def scipy_event_driven(osc, y0, t1, *, method, rtol, atol):
 
 
 # ====================================================================== timing helpers
-def now_load():
-    return [round(x, 2) for x in os.getloadavg()]
-
-
-def rss_mb():
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-
-
 def time_interleaved(fns, repeat):
-    """First call (compile + run) of each, then `repeat` rounds over all; best run time."""
+    """First call of each (compile + run at the timed shape), then `repeat` rounds over all;
+    best run time of each."""
     first, best, out = {}, {}, {}
     for k, fn in fns.items():
         t0 = time.perf_counter()
@@ -304,76 +394,77 @@ def final_states(out):
     return np.asarray(out, np.float64)
 
 
+def validity(out):
+    """all_success (where the method reports it), the finite fraction, and whether the run
+    may enter any ratio (every trajectory succeeded and is finite)."""
+    y = final_states(out)
+    fin = float(np.mean(np.all(np.isfinite(y), axis=-1)))
+    succ = None
+    if isinstance(out, jf.Solution):
+        succ = bool(np.all(np.asarray(out.success)))
+    elif isinstance(out, tuple) and len(out) == 3:
+        succ = bool(np.all(np.asarray(out[2])))
+    return {"all_success": succ, "finite_fraction": fin, "valid": fin == 1.0 and succ is not False}
+
+
 def err_stats(y, y_ref):
     e = np.max(np.abs(y - y_ref), axis=-1)
-    return {"max": float(np.max(e)), "median": float(np.median(e))}
+    return {"max": float(np.max(e)), "median": float(np.median(e)), "on_states": int(len(e))}
+
+
+def log(x):
+    print(json.dumps(x, default=float), flush=True)
 
 
 # ====================================================================== subprocess children
 def child_main(spec):
-    """One measurement in a fresh process; prints one JSON line."""
+    """One N = 1e6 point (or the device comparison) in a fresh process; prints one JSON line.
+    The method is compiled and warmed by a full run at the timed shape, then timed once."""
     osc = make_osc()
     n, t1, dtype = spec["n"], spec["t1"], DTYPES[spec["dtype"]]
     y0 = jnp.asarray(make_states(n), dtype)
-    res = {"spec": spec, "devices": [str(d) for d in jax.devices()], "rss_MB_after_setup": rss_mb()}
+    res = {"spec": spec, "devices": [str(d) for d in jax.devices()]}
+    res["vm_hwm_MB_after_setup"] = vm_hwm_mb()
     if spec["task"] == "big":
-        # warm-up (= compile) on one chunk of the same shape, then one timed run of all N
-        chunk = chunk_for(n)
-        if spec["method"] == "ceiling":
-            run_all = make_ceiling(osc, dtype, t1)
-            warm = lambda: run_all(y0[:chunk])
-            run = lambda: run_all(y0)
+        m = spec["method"]
+        if m.startswith("plain "):
+            scan = make_plain_scan(osc, dtype, t1, m[len("plain ") :])
+            run = lambda: scan(y0)
         else:
-            warm_sim = simulate_fn(osc, y0[:chunk], t1, spec["method"])
-            warm = warm_sim
-            run = simulate_fn(osc, y0, t1, spec["method"])
+            run = simulate_fn(osc, y0, t1, m)
         t0 = time.perf_counter()
-        warm()
-        t_warm = time.perf_counter() - t0
+        run()
+        t_first = time.perf_counter() - t0
         t0 = time.perf_counter()
         out = run()
         t_run = time.perf_counter() - t0
-        # the warm-up compiled and ran one chunk: compile ~ warm-up - (chunk share of the run)
         res.update(
             run_seconds=t_run,
-            warmup_seconds=t_warm,
-            compile_seconds_est=max(t_warm - t_run * chunk / n, 0.0),
-            chunk=chunk,
-            peak_rss_MB=rss_mb(),
+            compile_seconds=max(t_first - t_run, 0.0),
+            vm_hwm_MB=vm_hwm_mb(),
+            **validity(out),
         )
         if isinstance(out, jf.Solution):
-            res.update(
-                all_success=bool(np.all(np.asarray(out.success))),
-                stuck_fraction=float(np.mean(np.isfinite(np.asarray(out.first_stick_time)))),
-                mean_accepted_steps=float(np.mean(np.asarray(out.n_steps))),
-            )
-        res["finite_fraction"] = float(np.mean(np.isfinite(final_states(out))))
+            res["stuck_fraction"] = float(np.mean(np.isfinite(np.asarray(out.first_stick_time))))
     elif spec["task"] == "devices":
-        fns = {
-            f"{sw}_dev{d}": simulate_fn(osc, y0, t1, sw, devices=d)
-            for sw in spec["switches"]
-            for d in (1, 2)
-        }
+        fns = {f"exact_dev{d}": simulate_fn(osc, y0, t1, "exact", devices=d) for d in (1, 2)}
         first, best, out = time_interleaved(fns, spec["repeat"])
         steps = n * round(t1 / DT)
         res["runs"] = {
             k: {
+                "name": k,
+                "N": n,
                 "run_seconds": best[k],
                 "compile_seconds": max(first[k] - best[k], 0.0),
                 "traj_steps_per_s": steps / best[k],
+                **validity(out[k]),
             }
             for k in fns
         }
-        res["speedup_2_vs_1"] = {
-            sw: best[f"{sw}_dev1"] / best[f"{sw}_dev2"] for sw in spec["switches"]
-        }
-        res["max_abs_diff_2_vs_1"] = {
-            sw: float(
-                np.max(np.abs(final_states(out[f"{sw}_dev2"]) - final_states(out[f"{sw}_dev1"])))
-            )
-            for sw in spec["switches"]
-        }
-        res["peak_rss_MB"] = rss_mb()
+        res["max_abs_diff_2_vs_1"] = float(
+            np.max(np.abs(final_states(out["exact_dev2"]) - final_states(out["exact_dev1"])))
+        )
+        res["vm_hwm_MB"] = vm_hwm_mb()
     print("CHILD-JSON " + json.dumps(res), flush=True)
 
 
@@ -392,79 +483,135 @@ def run_child(spec, extra_env=None, timeout=1800):
     for line in p.stdout.splitlines():
         if line.startswith("CHILD-JSON "):
             r = json.loads(line[len("CHILD-JSON ") :])
-            r["wall_seconds_incl_startup"] = wall
+            r["child_wall_seconds"] = wall
             return r
-    raise RuntimeError(f"child {spec} failed (rc {p.returncode}):\n{p.stderr[-3000:]}")
+    raise RuntimeError(f"child failed ({p.returncode}): {p.stderr[-3000:]}")
 
 
-# ====================================================================== benchmark parts
-def throughput_scan(osc, Ns, n_big, t1, repeat, big_methods, log):
+# ====================================================================== 1 + 2: throughput
+def throughput_point(osc, n, t1, dname, methods, repeat):
+    """Interleaved timings of `methods` (names: exact, exact unchunked, smooth, plain <variant>)
+    on the first n states; one row per method."""
+    dtype = DTYPES[dname]
+    y0 = jnp.asarray(make_states(n), dtype)
     n_steps = round(t1 / DT)
+    fns = {}
+    for m in methods:
+        if m.startswith("plain "):
+            scan = make_plain_scan(osc, dtype, t1, m[len("plain ") :])
+            fns[m] = lambda scan=scan: scan(y0)
+        elif m == "exact unchunked":
+            fns[m] = simulate_fn(osc, y0, t1, "exact", chunk_size=n)
+        else:
+            fns[m] = simulate_fn(osc, y0, t1, m)
+    first, best, out = time_interleaved(fns, repeat)
     rows = []
-    for n in Ns:
-        y64 = make_states(n)
-        if n >= n_big:
-            for dname in DTYPES:
-                for method in big_methods:
-                    spec = dict(task="big", n=n, t1=t1, dtype=dname, method=method)
-                    r = run_child(spec)
-                    rows.append(
-                        dict(
-                            N=n,
-                            dtype=dname,
-                            method=method,
-                            run_seconds=r["run_seconds"],
-                            compile_seconds=r["compile_seconds_est"],
-                            compile_note="estimated: one-chunk warm-up minus its share of the run",
-                            traj_steps_per_s=n * n_steps / r["run_seconds"],
-                            subprocess=True,
-                            peak_rss_MB=r["peak_rss_MB"],
-                            rss_MB_after_setup=r["rss_MB_after_setup"],
-                            **{
-                                k: r[k]
-                                for k in ("stuck_fraction", "mean_accepted_steps", "all_success")
-                                if k in r
-                            },
-                        )
-                    )
-                    log(rows[-1])
-            continue
-        for dname, dtype in DTYPES.items():
-            y0 = jnp.asarray(y64, dtype)
-            ceil = make_ceiling(osc, dtype, t1)
-            fns = {
-                "exact": simulate_fn(osc, y0, t1, "exact"),
-                "smooth": simulate_fn(osc, y0, t1, "smooth"),
-                "ceiling": lambda ceil=ceil, y0=y0: ceil(y0),
-            }
-            first, best, out = time_interleaved(fns, repeat)
-            for method in fns:
+    for m in fns:
+        row = dict(
+            name=f"{m} {dname} N={n}",
+            method=m,
+            N=n,
+            dtype=dname,
+            t1=t1,
+            dt=DT,
+            states=f"first {n} of the common set",
+            run_seconds=best[m],
+            compile_seconds=max(first[m] - best[m], 0.0),
+            traj_steps_per_s=n * n_steps / best[m],
+            repeat=repeat,
+            **validity(out[m]),
+        )
+        if isinstance(out[m], jf.Solution):
+            row["stuck_fraction"] = float(np.mean(np.isfinite(np.asarray(out[m].first_stick_time))))
+            row["mean_accepted_steps"] = float(np.mean(np.asarray(out[m].n_steps)))
+        rows.append(row)
+        log(row)
+    return rows
+
+
+def plain_variants_for(n):
+    # below one chunk the chunked and unchunked scans are the same call
+    return [v for v in PLAIN_VARIANTS if n > CHUNK or v.endswith(" chunked")]
+
+
+def ceiling_of(rows, n, dname):
+    """The fastest valid plain scan at (n, dtype): the ceiling."""
+    c = [
+        r
+        for r in rows
+        if r["N"] == n and r["dtype"] == dname and r["method"].startswith("plain ") and r["valid"]
+    ]
+    return max(c, key=lambda r: r["traj_steps_per_s"]) if c else None
+
+
+def target_section(osc, cfg):
+    rows = []
+    for n in cfg["target_Ns"]:
+        for dname in DTYPES:
+            methods = ["exact"] + (["exact unchunked"] if n > CHUNK else [])
+            methods += [f"plain {v}" for v in plain_variants_for(n)]
+            rows += throughput_point(osc, n, cfg["target_t1"], dname, methods, cfg["repeat"])
+    ratios = {}
+    for n in cfg["target_Ns"]:
+        for dname in DTYPES:
+            c = ceiling_of(rows, n, dname)
+            e = next(r for r in rows if r["N"] == n and r["dtype"] == dname and r["method"] == "exact")
+            ratios[f"exact/ceiling {dname} N={n}"] = ratio(e, c or {}, "traj_steps_per_s")
+            log({k: v["value"] for k, v in ratios.items()})
+    return {
+        "t1": cfg["target_t1"],
+        "dt": DT,
+        "Ns": cfg["target_Ns"],
+        "target": ">= 0.8 of the ceiling's trajectory-steps/s (issue 12)",
+        "rows": rows,
+        "ratios": ratios,
+        "met": all(r["value"] is not None and r["value"] >= 0.8 for r in ratios.values()),
+    }
+
+
+def scan_section(osc, cfg, ceiling_variant):
+    rows = []
+    for n in cfg["scan_Ns"]:
+        for dname in DTYPES:
+            methods = ["exact", "smooth"] + [f"plain {v}" for v in plain_variants_for(n)]
+            rows += throughput_point(osc, n, cfg["scan_t1"], dname, methods, cfg["repeat"])
+    n_steps = round(cfg["scan_t1"] / DT)
+    for n in cfg["big_Ns"]:
+        for dname in DTYPES:
+            for m in ("exact", f"plain {ceiling_variant[dname]}"):
+                spec = dict(task="big", n=n, t1=cfg["scan_t1"], dtype=dname, method=m)
+                r = run_child(spec)
                 row = dict(
+                    name=f"{m} {dname} N={n}",
+                    method=m,
                     N=n,
                     dtype=dname,
-                    method=method,
-                    run_seconds=best[method],
-                    compile_seconds=max(first[method] - best[method], 0.0),
-                    traj_steps_per_s=n * n_steps / best[method],
-                    subprocess=False,
+                    t1=cfg["scan_t1"],
+                    dt=DT,
+                    states=f"first {n} of the common set",
+                    traj_steps_per_s=n * n_steps / r["run_seconds"],
+                    subprocess=True,
+                    repeat=1,
+                    **{k: v for k, v in r.items() if k not in ("spec", "devices")},
                 )
-                o = out[method]
-                if isinstance(o, jf.Solution):
-                    row["stuck_fraction"] = float(
-                        np.mean(np.isfinite(np.asarray(o.first_stick_time)))
-                    )
-                    row["mean_accepted_steps"] = float(np.mean(np.asarray(o.n_steps)))
-                    row["all_success"] = bool(np.all(np.asarray(o.success)))
                 rows.append(row)
                 log(row)
-    return rows
+    ratios = {}
+    for n in cfg["scan_Ns"] + cfg["big_Ns"]:
+        for dname in DTYPES:
+            c = ceiling_of(rows, n, dname)
+            for m in ("exact", "smooth"):
+                r = [x for x in rows if x["N"] == n and x["dtype"] == dname and x["method"] == m]
+                if r and c:
+                    ratios[f"{m}/ceiling {dname} N={n}"] = ratio(r[0], c, "traj_steps_per_s")
+    return {"t1": cfg["scan_t1"], "dt": DT, "rows": rows, "ratios": ratios}
 
 
 def linearity(rows, n_min):
     """Slope of log(run time) against log(N) for N >= n_min, per (dtype, method)."""
     out = {}
     for dname in DTYPES:
-        for method in ("exact", "smooth", "ceiling"):
+        for method in sorted({r["method"] for r in rows}):
             pts = [
                 (r["N"], r["run_seconds"])
                 for r in rows
@@ -472,23 +619,63 @@ def linearity(rows, n_min):
             ]
             if len(pts) >= 2:
                 n, t = np.log(np.array(pts)).T
-                slope = float(np.polyfit(n, t, 1)[0])
-                per = {int(a): b / a for a, b in pts}
-                out[f"{method}_{dname}"] = {
-                    "slope_log_time_vs_log_N": slope,
-                    "seconds_per_trajectory": {str(k): v for k, v in per.items()},
-                    "N_range": [int(min(per)), int(max(per))],
+                out[f"{method} {dname}"] = {
+                    "slope_log_time_vs_log_N": float(np.polyfit(n, t, 1)[0]),
+                    "points": [{"N": int(a), "run_seconds": b} for a, b in pts],
                 }
     return out
 
 
-def accuracy_and_peers(osc, cfg, log):
-    t1 = cfg["t1_acc"]
-    n_acc, n_ref, n_sp = cfg["n_acc"], cfg["n_ref"], cfg["n_scipy"]
-    y64 = make_states(n_acc)
-    res = {"t1": t1, "dt": DT, "n_jaxfric": n_acc, "n_reference": n_ref}
+# ====================================================================== 3: accuracy and peers
+def jaxfric_settings(cfg):
+    """(name, switch, solver, dt, dtype) of the jaxfric points of the work-precision tables."""
+    out = [("jaxfric exact rk4 float64 dt=0.01", "exact", "rk4", DT, "float64")]
+    for solver, dts in cfg["jf_dts"].items():
+        for dt in dts:
+            if (solver, dt) != ("rk4", DT):
+                out.append((f"jaxfric exact {solver} float64 dt={dt}", "exact", solver, dt, "float64"))
+    out.append(("jaxfric exact rk4 float32 dt=0.01", "exact", "rk4", DT, "float32"))
+    out.append((f"jaxfric smooth rk4 float64 dt=0.01 eps={EPS_SMOOTH}", "smooth", "rk4", DT, "float64"))
+    return out
 
-    # --- tight reference (scipy DOP853 rtol 1e-12, event-driven), cross-checked
+
+def time_jaxfric_tier(osc, y64, t1, cfg, y_ref, n_ref, tier):
+    n = y64.shape[0]
+    ys = {d: jnp.asarray(y64, t) for d, t in DTYPES.items()}
+    fns, meta = {}, {}
+    for name, switch, solver, dt, dname in jaxfric_settings(cfg):
+        fns[name] = simulate_fn(osc, ys[dname], t1, switch, solver=solver, dt=dt)
+        meta[name] = dict(switch=switch, solver=solver, dt=dt, dtype=dname)
+    first, best, out = time_interleaved(fns, cfg["repeat"])
+    pts = {}
+    for k in fns:
+        o = out[k]
+        p = {
+            "name": k,
+            "tier": tier,
+            "family": "jaxfric " + meta[k]["switch"],
+            "settings": f"{meta[k]['solver']} dt={meta[k]['dt']} {meta[k]['dtype']}"
+            + (f" eps={EPS_SMOOTH}" if meta[k]["switch"] == "smooth" else ""),
+            "timed_on": n,
+            "run_seconds": best[k],
+            "seconds_per_trajectory": best[k] / n,
+            "compile_seconds": max(first[k] - best[k], 0.0),
+            "final_state_error": err_stats(final_states(o)[:n_ref], y_ref[:n_ref]),
+            "n_sticks_equal_reference": None,
+            **meta[k],
+            **validity(o),
+        }
+        pts[k] = p
+        log(p)
+    return pts, out
+
+
+def accuracy_and_peers(osc, cfg):
+    t1 = cfg["t1_acc"]
+    n_ref, n_vec, n_sp = cfg["n_ref"], cfg["n_vector"], cfg["n_scipy"]
+    y64 = make_states(max(n_vec, n_sp, n_ref))
+    res = {"t1": t1, "dt_default": DT, "n_reference": n_ref, "n_vector": n_vec, "n_scipy": n_sp}
+
     t0 = time.perf_counter()
     ref = [
         scipy_event_driven(osc, y64[i], t1, method="DOP853", rtol=1e-12, atol=1e-14)
@@ -496,475 +683,272 @@ def accuracy_and_peers(osc, cfg, log):
     ]
     res["reference_seconds"] = time.perf_counter() - t0
     y_ref = np.array([r[0] for r in ref])
-    ts_ref = np.array([r[1] for r in ref])
+    n_sticks_ref = np.array([r[2] for r in ref])
     res["reference"] = "scipy solve_ivp DOP853 rtol 1e-12 atol 1e-14, event on w=0, analytic stick"
-    res["reference_stick_phases_mean"] = float(np.mean([r[2] for r in ref]))
-    res["reference_stuck_fraction"] = float(np.mean(np.isfinite(ts_ref)))
+    res["reference_stick_phases_mean"] = float(np.mean(n_sticks_ref))
+    res["reference_stuck_fraction"] = float(np.mean(np.isfinite([r[1] for r in ref])))
     chk = simulate_fn(osc, jnp.asarray(y64[:n_ref]), t1, "exact", solver="dp5", dt=1e-3)()
     res["reference_cross_check_vs_jaxfric_dp5_dt1e-3"] = err_stats(final_states(chk), y_ref)
+    log({k: v for k, v in res.items()})
 
-    methods = {}
+    def stick_check(pts, outs):
+        for k, o in outs.items():
+            if isinstance(o, jf.Solution) and pts[k]["switch"] == "exact":
+                pts[k]["n_sticks_equal_reference"] = bool(
+                    np.all(np.asarray(o.n_sticks)[:n_ref] == n_sticks_ref)
+                )
 
-    # --- jaxfric and the ceiling, all n_acc lanes, interleaved
-    y_acc = {d: jnp.asarray(y64, t) for d, t in DTYPES.items()}
-    ceil64 = make_ceiling(osc, jnp.float64, t1)
-    fns = {
-        "jaxfric exact rk4 float64": simulate_fn(osc, y_acc["float64"], t1, "exact"),
-        "jaxfric exact dp5 float64": simulate_fn(osc, y_acc["float64"], t1, "exact", solver="dp5"),
-        "jaxfric exact rk4 float32": simulate_fn(osc, y_acc["float32"], t1, "exact"),
-        "jaxfric smooth rk4 float64": simulate_fn(osc, y_acc["float64"], t1, "smooth"),
-        "ceiling smooth rk4 float64": lambda: ceil64(y_acc["float64"]),
-    }
-    fns = {k: f for k, f in fns.items() if cfg["acc_all"] or "dp5" not in k and "float32" not in k}
-    # coarser steps: the cheapest jaxfric setting that is at least as accurate as a peer
-    for solver, dts in cfg["coarse_dts"].items():
-        for dt in dts:
-            fns[f"jaxfric exact {solver} float64 dt={dt}"] = simulate_fn(
-                osc, y_acc["float64"], t1, "exact", solver=solver, dt=dt
-            )
-    first, best, out = time_interleaved(fns, cfg["repeat"])
-    for k in fns:
-        y = final_states(out[k])
-        m = {
-            "seconds_per_trajectory": best[k] / n_acc,
-            "timed_on": n_acc,
-            "compile_seconds": max(first[k] - best[k], 0.0),
-            "final_state_error": err_stats(y[:n_ref], y_ref),
-            "settings": (f"dt={k.split('dt=')[1]}" if "dt=" in k else f"dt={DT}")
-            + (f", eps={EPS_SMOOTH}" if "smooth" in k else ""),
-        }
+    tiers = {}
+    # --- tier "vector": jaxfric and both diffrax peers on the same n_vec states
+    yv = y64[:n_vec]
+    pts, outs = time_jaxfric_tier(osc, yv, t1, cfg, y_ref, n_ref, "vector")
+    stick_check(pts, outs)
+    yj = jnp.asarray(yv)
+    peers = {}
+    for name, (eps, rtol, atol) in cfg["diffrax_tanh"].items():
+        peers[f"diffrax tanh {name}"] = (
+            diffrax_tanh_fn(osc, t1, eps, rtol, atol),
+            f"vmap(diffeqsolve) Tsit5, PIDController(rtol={rtol}, atol={atol}), tanh(w/{eps}), dt0={DT}",
+            "diffrax tanh",
+        )
+    for name, (rtol, atol) in cfg["diffrax_event"].items():
+        peers[f"diffrax event {name}"] = (
+            diffrax_event_fn(osc, t1, rtol, atol),
+            f"vmap(while_loop(diffeqsolve)) Tsit5, PIDController(rtol={rtol}, atol={atol}), "
+            "Event(w = 0, Newton), stick test, analytic stick",
+            "diffrax event",
+        )
+    for k, (fn, settings, family) in peers.items():
+        first, best, out = time_interleaved({k: lambda fn=fn: fn(yj)}, cfg["peer_repeat"])
         o = out[k]
-        if isinstance(o, jf.Solution) and "exact" in k:
-            fst = np.asarray(o.first_stick_time, np.float64)[:n_ref]
-            both = np.isfinite(fst) & np.isfinite(ts_ref)
-            m["first_stick_time_error_max"] = (
-                float(np.max(np.abs(fst[both] - ts_ref[both]))) if both.any() else None
-            )
-            m["stick_count_agrees"] = bool(
-                np.all(np.asarray(o.n_sticks)[:n_ref] == np.array([r[2] for r in ref]))
-            )
-            m["all_success"] = bool(np.all(np.asarray(o.success)))
-        methods[k] = m
-        log({k: m})
-
-    # --- (b) diffrax
-    for name, (eps, rtol, atol, n_sub) in cfg["diffrax_settings"].items():
-        n_sub = min(n_sub, n_acc)
-        fn = diffrax_fn(osc, t1, eps, rtol, atol)
-        y_sub = jnp.asarray(y64[:n_sub])
-        # first call compiles for this shape (and runs); the second is timed
-        t0 = time.perf_counter()
-        fn(y_sub)
-        t_first = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        yb, steps, ok = fn(y_sub)
-        t_run = time.perf_counter() - t0
-        steps = np.asarray(steps)
-        k = f"diffrax {name}"
-        methods[k] = {
-            "seconds_per_trajectory": t_run / n_sub,
-            "timed_on": n_sub,
-            "extrapolated": "per trajectory from the subset (vmap over diffeqsolve, float64)"
-            if n_sub < n_acc
-            else f"no: timed on all {n_acc} states, like jaxfric",
-            "compile_seconds": max(t_first - t_run, 0.0),
-            "final_state_error": err_stats(
-                np.asarray(yb)[: min(n_ref, n_sub)], y_ref[: min(n_ref, n_sub)]
-            ),
-            "error_on": min(n_ref, n_sub),
-            "steps_mean": float(np.mean(steps)),
-            "steps_max": int(np.max(steps)),
-            "all_success": bool(np.all(np.asarray(ok))),
-            "settings": f"Tsit5, PIDController(rtol={rtol}, atol={atol}), tanh(w/{eps}), dt0={DT}",
+        p = {
+            "name": k,
+            "tier": "vector",
+            "family": family,
+            "settings": settings,
+            "timed_on": n_vec,
+            "run_seconds": best[k],
+            "seconds_per_trajectory": best[k] / n_vec,
+            "compile_seconds": max(first[k] - best[k], 0.0),
+            "warmed_at_timed_shape": True,
+            "final_state_error": err_stats(final_states(o)[:n_ref], y_ref),
+            "steps_mean": float(np.mean(np.asarray(o[1]))),
+            "steps_max": int(np.max(np.asarray(o[1]))),
+            **validity(o),
         }
-        log({k: methods[k]})
+        pts[k] = p
+        log(p)
+    tiers["vector"] = pts
 
-    # --- (c) scipy
-    for name, (method, rtol, atol) in cfg["scipy_settings"].items():
+    # --- tier "scipy": jaxfric and scipy on the same n_sp states
+    ys = y64[:n_sp]
+    pts, outs = time_jaxfric_tier(osc, ys, t1, cfg, y_ref, min(n_ref, n_sp), "scipy")
+    for name, (method, rtol, atol) in cfg["scipy"].items():
+        k = f"scipy {name}"
         t0 = time.perf_counter()
         try:
             rs = [
-                scipy_event_driven(osc, y64[i], t1, method=method, rtol=rtol, atol=atol)
+                scipy_event_driven(osc, ys[i], t1, method=method, rtol=rtol, atol=atol)
                 for i in range(n_sp)
             ]
-        except Exception as e:  # record and go on
-            methods[f"scipy {name}"] = {"failed": repr(e)}
-            log({f"scipy {name}": repr(e)})
+        except Exception as e:  # record the failure: it enters no ratio
+            pts[k] = {"name": k, "tier": "scipy", "family": "scipy", "valid": False, "failed": repr(e)}
+            log(pts[k])
             continue
         t_run = time.perf_counter() - t0
-        ys = np.array([r[0] for r in rs])
-        fst = np.array([r[1] for r in rs])
-        both = np.isfinite(fst) & np.isfinite(ts_ref[:n_sp])
-        k = f"scipy {name}"
-        methods[k] = {
-            "seconds_per_trajectory": t_run / n_sp,
-            "timed_on": n_sp,
-            "extrapolated": "per trajectory from the subset (Python loop, one trajectory at a time)",
-            "final_state_error": err_stats(ys, y_ref[:n_sp]),
-            "first_stick_time_error_max": float(np.max(np.abs(fst[both] - ts_ref[:n_sp][both])))
-            if both.any()
-            else None,
-            "nfev_mean": float(np.mean([r[3] for r in rs])),
+        yk = np.array([r[0] for r in rs])
+        m = min(n_ref, n_sp)
+        pts[k] = {
+            "name": k,
+            "tier": "scipy",
+            "family": "scipy",
             "settings": f"solve_ivp {method} rtol={rtol} atol={atol}, events, Python stick/slip loop",
+            "timed_on": n_sp,
+            "run_seconds": t_run,
+            "seconds_per_trajectory": t_run / n_sp,
+            "final_state_error": err_stats(yk[:m], y_ref[:m]),
+            "nfev_mean": float(np.mean([r[3] for r in rs])),
+            "all_success": True,
+            "finite_fraction": float(np.mean(np.all(np.isfinite(yk), axis=-1))),
+            "valid": bool(np.all(np.isfinite(yk))),
         }
-        log({k: methods[k]})
-    res["methods"] = methods
+        log(pts[k])
+    tiers["scipy"] = pts
+    res["tiers"] = tiers
     return res
 
 
-def speedups(acc, peer_prefix, target, jf_default="jaxfric exact rk4 float64"):
-    """Speedup over every peer setting (a) of jaxfric's default (exact, RK4, dt = 0.01) and
-    (b) of the cheapest jaxfric exact float64 setting (RK4/DP5, any dt measured) whose max
-    final-state error is <= the peer's ("at equal or better accuracy": the target)."""
-    ms = acc["methods"]
-    jd = ms[jf_default]
-    cands = {k: m for k, m in ms.items() if k.startswith("jaxfric exact") and "float64" in k}
+def equal_accuracy_ratios(tier_pts, peer_family):
+    """For each valid peer setting of `peer_family`: its cost / that of the cheapest valid
+    jaxfric exact float64 setting of the same tier whose error is not larger, and its cost /
+    that of jaxfric's default (exact RK4 dt = 0.01)."""
+    cands = [
+        p
+        for p in tier_pts.values()
+        if p.get("family") == "jaxfric exact" and p.get("dtype") == "float64" and p["valid"]
+    ]
+    default = tier_pts["jaxfric exact rk4 float64 dt=0.01"]
     out = {}
-    for k, m in ms.items():
-        if not k.startswith(peer_prefix) or "failed" in m:
+    for k, p in tier_pts.items():
+        if p.get("family") != peer_family:
             continue
-        e_p = m["final_state_error"]["max"]
-        ok = {c: cm for c, cm in cands.items() if cm["final_state_error"]["max"] <= e_p}
-        d = {
-            "peer_error_max": e_p,
-            "peer_seconds_per_trajectory": m["seconds_per_trajectory"],
-            "speedup_default": m["seconds_per_trajectory"] / jd["seconds_per_trajectory"],
-            "default_error_max": jd["final_state_error"]["max"],
-        }
+        if not p["valid"]:
+            out[k] = {"value": None, "excluded": "peer run failed or not finite", "peer": p}
+            continue
+        e_p = p["final_state_error"]["max"]
+        ok = [c for c in cands if c["final_state_error"]["max"] <= e_p]
         if ok:
-            best = min(ok, key=lambda c: ok[c]["seconds_per_trajectory"])
-            d.update(
-                equal_accuracy_jaxfric=best,
-                equal_accuracy_jaxfric_error_max=ok[best]["final_state_error"]["max"],
-                speedup_equal_or_better_accuracy=m["seconds_per_trajectory"]
-                / ok[best]["seconds_per_trajectory"],
-            )
+            best = min(ok, key=lambda c: c["seconds_per_trajectory"])
+            out[k] = ratio(p, best, "seconds_per_trajectory", kind="equal or better accuracy")
         else:
-            d["speedup_equal_or_better_accuracy"] = None
-        out[k] = d
-    sp = [d["speedup_equal_or_better_accuracy"] for d in out.values()]
-    return {
-        "per_setting": out,
-        "target": f">= {target}x at equal or better accuracy (cheapest jaxfric setting as "
-        "accurate as the peer)",
-        "min_speedup": min(sp) if sp and None not in sp else None,
-        "met": bool(sp) and None not in sp and min(sp) >= target,
-    }
-
-
-def print_tables(path):
-    """Markdown tables of a results file (what benchmarks/README.md shows)."""
-    with open(path) as f:
-        r = json.load(f)
-    lines = []
-    _p = lines.append
-    env = r["env"]
-    m = env["machine"]
-    _p(
-        f"Machine: {m['cpu_model']}, {m['nproc']} CPUs, load average {m['loadavg_start'][0]} at start, {m['loadavg_end'][0]} at end; "
-        f"Python {env['python']}, jax {env['jax']}, diffrax {env['diffrax']}, numpy {env['numpy']}, scipy {env['scipy']}. Total {r['total_seconds']:.0f} s.\n"
-    )
-    cfg = r["config"]
-    _p(
-        f"### Throughput (t1 = {cfg['t1_scan']}, dt = 0.01, final state only; million trajectory-steps/s; compile s in brackets)\n"
-    )
-    Ns = sorted({x["N"] for x in r["scan"]})
-    by = {(x["N"], x["dtype"], x["method"]): x for x in r["scan"]}
-    _p(
-        "| N | "
-        + " | ".join(
-            f"{m} {d}" for d in ("float64", "float32") for m in ("exact", "smooth", "ceiling")
-        )
-        + " | exact/ceiling f64 | exact/ceiling f32 |"
-    )
-    _p("|---|" + "---|" * 8)
-    for n in Ns:
-        cells = []
-        for d in ("float64", "float32"):
-            for mth in ("exact", "smooth", "ceiling"):
-                x = by.get((n, d, mth))
-                cells.append(
-                    f"{x['traj_steps_per_s'] / 1e6:.2f} ({x['compile_seconds']:.1f})" if x else "-"
-                )
-        rat = [
-            f"{by[(n, d, 'exact')]['traj_steps_per_s'] / by[(n, d, 'ceiling')]['traj_steps_per_s']:.2f}"
-            if (n, d, "ceiling") in by
-            else "-"
-            for d in ("float64", "float32")
-        ]
-        _p(f"| {n:.0e} | " + " | ".join(cells) + " | " + " | ".join(rat) + " |")
-    _p("")
-    st = [x for x in r["scan"] if x["method"] == "exact" and x["dtype"] == "float64"]
-    _p(
-        f"Exact switch at N = {st[-1]['N']:.0e}: {100 * st[-1]['stuck_fraction']:.1f} % of the trajectories stick within t1 = {cfg['t1_scan']}, mean accepted steps {st[-1]['mean_accepted_steps']:.2f} (nominal {round(cfg['t1_scan'] / 0.01)}).\n"
-    )
-    a = r["accuracy"]
-    _p(
-        f"### Accuracy and cost per trajectory (t1 = {a['t1']}, float64 unless noted; error = max over {a['n_reference']} reference trajectories of max(|dxi|, |dxi'|) at t1)\n"
-    )
-    _p(
-        f"Reference: {a['reference']}; {100 * a['reference_stuck_fraction']:.0f} % stick, mean {a['reference_stick_phases_mean']:.1f} stick phases per trajectory; cross-check against jaxfric DP5 dt = 1e-3: max difference {a['reference_cross_check_vs_jaxfric_dp5_dt1e-3']['max']:.1e}.\n"
-    )
-    _p("| method | settings | final-state error (max) | ms per trajectory | timed on | compile s |")
-    _p("|---|---|---|---|---|---|")
-    for k, x in a["methods"].items():
-        if "failed" in x:
-            _p(f"| {k} | failed: {x['failed']} | | | | |")
-            continue
-        c = x.get("compile_seconds")
-        _p(
-            f"| {k.split(' dt=')[0]} | {x['settings']} | {x['final_state_error']['max']:.1e} | {1e3 * x['seconds_per_trajectory']:.3g} | {x['timed_on']}{' (extrapolated)' if 'extrapolated' in x and not str(x['extrapolated']).startswith('no') else ''} | {'' if c is None else f'{c:.1f}'} |"
-        )
-    _p("")
-    t = r["targets"]
-    _p("### Targets\n")
-    e = t["exact_vs_ceiling"]
-    _p(
-        f"- exact >= 0.5 x ceiling: **{'met' if e['met'] else 'not met'}**: {e['ratio_at_largest_N']['float64']:.2f} (float64), {e['ratio_at_largest_N']['float32']:.2f} (float32) at N = {e['largest_N']:.0e}; {e['ratio_long_horizon_float64']:.2f} over the long horizon ({e['long_horizon']})."
-    )
-    for key, lab in (("vs_diffrax", ">= 10x vs diffrax"), ("vs_scipy", ">= 100x vs scipy")):
-        v = t[key]
-        parts = []
-        for k, d in v["per_setting"].items():
-            parts.append(
-                f"{k}: {d['speedup_equal_or_better_accuracy']:.0f}x with {d.get('equal_accuracy_jaxfric', '-').replace('jaxfric exact ', '')} (error {d.get('equal_accuracy_jaxfric_error_max', float('nan')):.0e} vs {d['peer_error_max']:.0e}); {d['speedup_default']:.2g}x at the default dt"
-                if d["speedup_equal_or_better_accuracy"]
-                else f"{k}: no jaxfric setting as accurate"
-            )
-        _p(
-            f"- {lab} at equal or better accuracy: **{'met' if v['met'] else 'not met'}** (min {v['min_speedup']:.1f}x). "
-            + "; ".join(parts)
-            + "."
-        )
-    mm = t["memory"]
-    _p(
-        f"- memory < 2 GB for 1e6: **{'met' if mm['met'] else 'not met'}**: peak RSS "
-        + ", ".join(f"{k} {v:.0f} MB" for k, v in mm["peak_rss_MB"].items())
-        + f" (N = {mm['N']:.0e}). {mm['note']}"
-    )
-    li = t["linear_in_N"]
-    _p(
-        f"- linear in N: **{'met' if li['met'] else 'not met'}**: slopes of log t vs log N "
-        + ", ".join(f"{k} {v:.2f}" for k, v in li["slopes"].items())
-        + "."
-    )
-    d = r["devices"]
-    _p(
-        f"- devices (N = {d['spec']['n']}, exact float64): 2 vs 1 devices speedup {d['speedup_2_vs_1']['exact']:.2f}x, results identical to {d['max_abs_diff_2_vs_1']['exact']:.0e}."
-    )
-    print("\n".join(lines))
+            out[k] = {"value": None, "excluded": "no measured jaxfric setting as accurate", "peer": p}
+        out[k]["at_default_dt"] = ratio(p, default, "seconds_per_trajectory", kind="default dt")
+    return out
 
 
 # ====================================================================== main
-def machine_info():
-    model = cpu_model("?")
-    mem = None
-    try:
-        with open("/proc/meminfo") as f:
-            mem = f.readline().split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return {
-        "cpu_model": model,
-        "nproc": os.cpu_count(),
-        "affinity_cpus": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
-        "mem_total": mem,
-        "loadavg_start": now_load(),
-        "platform": platform.platform(),
-    }
+def configs(quick):
+    if quick:
+        return dict(
+            target_Ns=[4096, 16384],
+            target_t1=1.0,
+            scan_Ns=[100, 1000],
+            scan_t1=1.0,
+            big_Ns=[],
+            mem_n=10000,
+            repeat=1,
+            peer_repeat=1,
+            t1_acc=10.0,
+            n_ref=4,
+            n_vector=64,
+            n_scipy=4,
+            n_devices=4096,
+            jf_dts={"rk4": [0.01, 0.1, 0.5], "dp5": [0.1]},
+            diffrax_tanh={"eps1e-3 rtol1e-6": (1e-3, 1e-6, 1e-8)},
+            diffrax_event={"rtol1e-6": (1e-6, 1e-8)},
+            scipy={"RK45 rtol1e-6": ("RK45", 1e-6, 1e-9)},
+        )
+    return dict(
+        target_Ns=[65536, 262144],
+        target_t1=5.0,
+        scan_Ns=[100, 1000, 10000, 100000],
+        scan_t1=2.0,
+        big_Ns=[1000000],
+        mem_n=1000000,
+        repeat=3,
+        peer_repeat=1,
+        t1_acc=30.0,
+        n_ref=32,
+        n_vector=1024,
+        n_scipy=16,
+        n_devices=65536,
+        jf_dts={"rk4": [0.01, 0.02, 0.05, 0.1, 0.2, 0.5], "dp5": [0.01, 0.02, 0.05, 0.1, 0.2, 0.5]},
+        diffrax_tanh={
+            "eps1e-3 rtol1e-6": (1e-3, 1e-6, 1e-8),
+            "eps1e-4 rtol1e-8": (1e-4, 1e-8, 1e-10),
+            "eps1e-5 rtol1e-10": (1e-5, 1e-10, 1e-12),
+        },
+        diffrax_event={
+            "rtol1e-6": (1e-6, 1e-8),
+            "rtol1e-9": (1e-9, 1e-11),
+            "rtol1e-12": (1e-12, 1e-14),
+        },
+        scipy={
+            "RK45 rtol1e-3 (defaults)": ("RK45", 1e-3, 1e-6),
+            "RK45 rtol1e-6": ("RK45", 1e-6, 1e-9),
+            "DOP853 rtol1e-9": ("DOP853", 1e-9, 1e-12),
+        },
+    )
 
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true", help="CI size (N <= 1e4, short horizons)")
+    ap.add_argument("--quick", action="store_true", help="CI size (small N, short horizons)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     ap.add_argument("--out", help="output file name under benchmarks/results/")
-    ap.add_argument("--table", metavar="JSON", help="print the markdown tables of a results file")
     args = ap.parse_args()
-    if args.table:
-        print_tables(args.table)
-        return
     if args.child:
         child_main(json.loads(args.child))
         return
 
-    if args.quick:
-        cfg = dict(
-            Ns=[100, 1000, 10000],
-            n_big=10**9,
-            big_methods=[],
-            n_mem=10000,
-            t1_scan=1.0,
-            repeat=2,
-            t1_acc=10.0,
-            n_acc=512,
-            n_ref=4,
-            n_scipy=4,
-            n_devices=10000,
-            devices_repeat=1,
-            acc_all=False,
-            coarse_dts={"rk4": [0.05, 0.2, 0.5]},
-            diffrax_settings={"eps1e-3 rtol1e-6": (1e-3, 1e-6, 1e-8, 512)},
-            scipy_settings={"RK45 rtol1e-6": ("RK45", 1e-6, 1e-9)},
-        )
-    else:
-        cfg = dict(
-            Ns=[100, 1000, 10000, 100000, 1000000],
-            n_big=1000000,
-            big_methods=["exact", "ceiling"],
-            n_mem=1000000,
-            t1_scan=2.0,
-            repeat=2,
-            t1_acc=30.0,
-            n_acc=4096,
-            n_ref=16,
-            n_scipy=16,
-            n_devices=65536,
-            devices_repeat=1,
-            acc_all=True,
-            coarse_dts={"rk4": [0.02, 0.05, 0.1, 0.2, 0.5], "dp5": [0.02, 0.05, 0.1, 0.2, 0.5]},
-            diffrax_settings={
-                "eps1e-3 rtol1e-6": (1e-3, 1e-6, 1e-8, 4096),
-                "eps1e-4 rtol1e-8": (1e-4, 1e-8, 1e-10, 256),
-                "eps1e-5 rtol1e-10": (1e-5, 1e-10, 1e-12, 32),
-            },
-            scipy_settings={
-                "RK45 rtol1e-3 (defaults)": ("RK45", 1e-3, 1e-6),
-                "RK45 rtol1e-6": ("RK45", 1e-6, 1e-9),
-                "DOP853 rtol1e-9": ("DOP853", 1e-9, 1e-12),
-            },
-        )
+    cfg = configs(args.quick)
     t_start = time.perf_counter()
     osc = make_osc()
-    env = {
-        "machine": machine_info(),
-        "python": platform.python_version(),
-        "jax": jax.__version__,
-        "jaxlib": importlib.metadata.version("jaxlib"),
-        "diffrax": diffrax.__version__,
-        "equinox": eqx.__version__,
-        "numpy": np.__version__,
-        "scipy": scipy.__version__,
-        "devices": [str(d) for d in jax.devices()],
-        "XLA_FLAGS": os.environ.get("XLA_FLAGS", ""),
-    }
-    print(json.dumps(env), flush=True)
-
-    def log(x):
-        print(json.dumps(x, default=float), flush=True)
-
+    env = run_record(*DISTS)
+    env["devices"] = [str(d) for d in jax.devices()]
+    env["XLA_FLAGS"] = os.environ.get("XLA_FLAGS", "")
+    log(env)
     res = {
         "env": env,
-        "config": {k: v for k, v in cfg.items()},
+        "mode": "quick" if args.quick else "full",
+        "config": cfg,
         "problem": {
             "oscillator": repr(osc),
             "D": D_PAPER,
             "states": "uniform over xi in xi_S +- 1.5, xi' in [-1.5, 1.5], numpy seed 0 (prefixes)",
-            "dt": DT,
             "eps_smooth": EPS_SMOOTH,
             "traj_steps": "N * t1 / dt (nominal fixed steps; exact-switch event sub-steps are extra)",
         },
     }
 
-    # 1. throughput scan (+ 1e6 in subprocesses with peak RSS)
-    scan = throughput_scan(
-        osc, cfg["Ns"], cfg["n_big"], cfg["t1_scan"], cfg["repeat"], cfg["big_methods"], log
-    )
+    # 1. the issue-12 target: exact against the fastest plain scan
+    tgt = target_section(osc, cfg)
+    res["target"] = tgt
+    n_top = max(cfg["target_Ns"])
+    best_variant = {
+        d: (ceiling_of(tgt["rows"], n_top, d) or {"method": "plain tanh chunked"})["method"][
+            len("plain ") :
+        ]
+        for d in DTYPES
+    }
+    res["ceiling_variant_at_largest_target_N"] = best_variant
+
+    # 2. scan over N (+ 1e6 children with their own peak memory)
+    scan = scan_section(osc, cfg, best_variant)
     res["scan"] = scan
     res["linearity"] = linearity(
-        scan, min(1000 if cfg["Ns"][-1] <= 10000 else 10000, cfg["Ns"][-1])
+        [r for r in scan["rows"] if r["method"] in ("exact", "smooth")],
+        min(10000, max(cfg["scan_Ns"])),
     )
 
-    # 2. accuracy and peers
-    acc = accuracy_and_peers(osc, cfg, log)
+    # 3. accuracy and peers on the same states
+    acc = accuracy_and_peers(osc, cfg)
     res["accuracy"] = acc
+    res["vs_diffrax_tanh"] = equal_accuracy_ratios(acc["tiers"]["vector"], "diffrax tanh")
+    res["vs_diffrax_event"] = equal_accuracy_ratios(acc["tiers"]["vector"], "diffrax event")
+    res["vs_scipy"] = equal_accuracy_ratios(acc["tiers"]["scipy"], "scipy")
+    for k in ("vs_diffrax_tanh", "vs_diffrax_event", "vs_scipy"):
+        log({k: {p: v["value"] for p, v in res[k].items()}})
 
-    # 3. one vs two devices
+    # 4. devices
     dev = run_child(
-        dict(
-            task="devices",
-            n=cfg["n_devices"],
-            t1=cfg["t1_scan"],
-            dtype="float64",
-            switches=["exact"],
-            repeat=cfg["devices_repeat"],
-        ),
+        dict(task="devices", n=cfg["n_devices"], t1=cfg["scan_t1"], dtype="float64", repeat=2),
         extra_env={
             "XLA_FLAGS": (
                 os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"
             ).strip()
         },
     )
+    dev["speedup_2_vs_1"] = ratio(dev["runs"]["exact_dev1"], dev["runs"]["exact_dev2"], "run_seconds")
     res["devices"] = dev
     log({"devices": dev})
 
-    # peak memory: the N = 1e6 scan children; a quick run measures one small child instead
-    big_rss = {f"{r['method']}_{r['dtype']}": r["peak_rss_MB"] for r in scan if r.get("subprocess")}
-    if not big_rss:
-        m = run_child(
-            dict(task="big", n=cfg["n_mem"], t1=cfg["t1_scan"], dtype="float64", method="exact")
-        )
+    # memory: the 1e6 children; a quick run measures one small child instead
+    mem = {r["name"]: r["vm_hwm_MB"] for r in scan["rows"] if r.get("subprocess")}
+    if not mem:
+        m = run_child(dict(task="big", n=cfg["mem_n"], t1=cfg["scan_t1"], dtype="float64", method="exact"))
         res["memory_child"] = m
-        big_rss = {"exact_float64": m["peak_rss_MB"]}
-        log({"memory_child": m})
-
-    # targets
-    n_top = max(r["N"] for r in scan)
-    by = {(r["N"], r["dtype"], r["method"]): r for r in scan}
-    ratios = {}
-    for n in sorted({r["N"] for r in scan}):
-        for dname in DTYPES:
-            c = by.get((n, dname, "ceiling"))
-            for m in ("exact", "smooth"):
-                r = by.get((n, dname, m))
-                if r and c:
-                    ratios[f"{m}_{dname}_N{n}"] = r["traj_steps_per_s"] / c["traj_steps_per_s"]
-    top = {d: ratios.get(f"exact_{d}_N{n_top}") for d in DTYPES}
-    lin = res["linearity"]
-    targets = {
-        "exact_vs_ceiling": {
-            "target": ">= 0.5 of the ceiling's trajectory-steps/s",
-            "ratio_at_largest_N": top,
-            "largest_N": n_top,
-            "all_ratios": ratios,
-            "ratio_long_horizon_float64": acc["methods"]["ceiling smooth rk4 float64"][
-                "seconds_per_trajectory"
-            ]
-            / acc["methods"]["jaxfric exact rk4 float64"]["seconds_per_trajectory"],
-            "long_horizon": f"t1 = {cfg['t1_acc']}, N = {cfg['n_acc']} (accuracy section)",
-            "met": all(v is not None and v >= 0.5 for v in top.values()),
-        },
-        "vs_diffrax": speedups(acc, "diffrax", 10),
-        "vs_scipy": speedups(acc, "scipy", 100),
-        "memory": {
-            "target": "< 2048 MB peak RSS for N = 1e6, final state only",
-            "N": cfg["n_mem"],
-            "peak_rss_MB": big_rss,
-            "met": cfg["n_mem"] >= 1_000_000 and all(v < 2048 for v in big_rss.values()),
-            "note": ""
-            if cfg["n_mem"] >= 1_000_000
-            else "quick run: N below 1e6, not a test of the target",
-        },
-        "linear_in_N": {
-            "target": "run time linear in N (slope of log t vs log N ~ 1)",
-            "slopes": {k: v["slope_log_time_vs_log_N"] for k, v in lin.items()},
-            "met": all(
-                0.85 <= v["slope_log_time_vs_log_N"] <= 1.15
-                for k, v in lin.items()
-                if k.startswith("exact")
-            ),
-        },
+        mem = {f"exact float64 N={cfg['mem_n']}": m["vm_hwm_MB"]}
+    res["memory"] = {
+        "target": "< 2048 MB peak for N = 1e6, final state only",
+        "measure": "VmHWM of the child process (/proc/self/status), its own peak",
+        "N": cfg["mem_n"],
+        "vm_hwm_MB": mem,
+        "met": cfg["mem_n"] >= 1_000_000 and all(v < 2048 for v in mem.values()),
     }
-    res["targets"] = targets
-    env["machine"]["loadavg_end"] = now_load()
+    finish_record(env)
     res["total_seconds"] = time.perf_counter() - t_start
-    log(
-        {
-            "targets": targets,
-            "total_seconds": res["total_seconds"],
-            "loadavg_end": env["machine"]["loadavg_end"],
-        }
-    )
+    log({"total_seconds": res["total_seconds"], "loadavg_end": env["loadavg_end"]})
     name = args.out or ("integrator_quick.json" if args.quick else "integrator.json")
     os.makedirs(os.path.join(HERE, "results"), exist_ok=True)
     with open(os.path.join(HERE, "results", name), "w") as f:
