@@ -126,5 +126,10 @@ def ratio(numerator: dict, denominator: dict, key: str, **extra) -> dict:
         and math.isfinite(b)
         and b != 0
     )
-    return {"value": a / b if ok else None, "of": key, "numerator": numerator,
-            "denominator": denominator, **extra}
+    return {
+        "value": a / b if ok else None,
+        "of": key,
+        "numerator": numerator,
+        "denominator": denominator,
+        **extra,
+    }

@@ -1,37 +1,37 @@
 """Basins of attraction: jaxfric's exact fast path against the exact brute-force reference and
-against the peers' kind of brute force (diffrax vmap over diffeqsolve, Tsit5 + PID controller,
-tanh-regularised switch, fixed long horizon, then thresholding of the final state).
+against the peers' kind of brute force, every comparison on the same states, in one run.
+
+Peers
+- diffrax `jax.vmap(diffeqsolve)`, Tsit5 + PID controller, `sign(w) -> tanh(w/eps)`, a fixed
+  long horizon, then thresholding of the final state (what pyBasin's JAX solver does); compiled
+  and warmed by a first call on the very states it is then timed on.
+- pyBasin itself (GPL: imported only when installed, never vendored, never a dependency) on its
+  friction case 1, `BeltOscillator(D=0.05, V0=1.5, ExponentialDecay(0.5, 0.5, 2))` over
+  x in [-2, 2], v in [0, 2]: first call and warm calls on the same states, labels compared
+  state by state. Without pyBasin the case runs with the diffrax peer at pyBasin's settings.
 
 Cases
-1. 512 x 512 grid of the paper example at D = 0.04 (subcritical: steady sliding inside an
-   unstable cycle, stick-slip outside).
-2. 5000 uniform samples of the paper example at D = 0.037 (closer to the Hopf border: slower
-   creeping near the unstable cycle) -> basin fractions with standard errors.
+1. 512 x 512 grid of the paper example at D = 0.04 (steady sliding inside an unstable cycle,
+   stick-slip outside): the map's time; brute-force reference on every state (two calls: the
+   first compiles); the diffrax peer and jaxfric on the same random subset of the grid.
+2. 5000 uniform samples of the paper example at D = 0.037 (closer to the Hopf border).
+3. The pyBasin friction case (above).
+4. Grid-size scaling, the 512 x 512 map on two host devices (subprocess), and the 1024^2 and
+   4096^2 maps in fresh subprocesses with their own peak memory (VmHWM).
 
-The exact brute-force reference (`method="brute"`) labels every state of both cases (a random
-subset with --quick); the diffrax baseline runs on a random subset of the same states (size
-stored) and its cost is extrapolated per state. Timings: compile/warm-up once, then min (and
-median) over repeats of the labelling; the attractor search is reported separately.
-
-Also: a grid-size scaling series (time per state, lane steps per state), the 512 x 512 map on
-two host devices (a subprocess with `--xla_force_host_platform_device_count=2`), and the
-4096 x 4096 map in a subprocess (time, peak RSS from `resource.getrusage`; 1024 x 1024 in the
-same kind of subprocess for comparison; 2048 x 2048 plus extrapolation if 4096 x 4096 exceeds
-the time limit). The machine (CPU model, cores, load averages at start and end) and the
-versions are stored with the results.
+Timings: a first call (compile + run, reported) and then min / median over repeats at the same
+shape. A ratio is formed only between measurements on the same states, and is stored with both.
 
     python benchmarks/bench_basins.py            # everything -> results/basins.json
-    python benchmarks/bench_basins.py --quick    # small subsets -> results/basins_quick.json
-    python benchmarks/bench_basins.py --big-only # only the large-grid subprocess runs
+    python benchmarks/bench_basins.py --quick    # small sizes -> results/basins_quick.json
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
-import platform
-import resource
 import subprocess
 import sys
 import time
@@ -45,25 +45,57 @@ import diffrax
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
-from _machine import cpu_model
+from _machine import finish_record, load_average, ratio, run_record, vm_hwm_mb
 
 import jaxfric as jf
 
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+DISTS = ("jax", "jaxlib", "diffrax", "equinox", "numpy", "pybasin")
 
 
-def peers_baseline(osc, states, *, t1, eps, rtol=1e-6, atol=1e-8, fp_tol=0.02):
-    """diffrax vmap(diffeqsolve): Tsit5, PID, sign(w) -> tanh(w / eps), horizon t1; label by
-    thresholding the final state: near (xi_S, 0) -> steady sliding, else stick-slip (or the
-    stable sliding cycle when one exists and the final amplitude is near it)."""
+def belt_case():
+    """pyBasin's friction case 1 in jaxfric's terms."""
+    return jf.BeltOscillator(D=0.05, V0=1.5, law=jf.ExponentialDecay(0.5, 0.5, 2))
+
+
+# ====================================================================== timing
+def timed(fn, repeat):
+    """First call (compile + run) and `repeat` further calls at the same shape."""
+    t0 = time.perf_counter()
+    out = fn()
+    first = time.perf_counter() - t0
+    walls, cpus = [], []
+    for _ in range(repeat):
+        t0, c0 = time.perf_counter(), time.process_time()
+        out = fn()
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    return out, {
+        "first_call_seconds": first,
+        "seconds": min(walls),
+        "seconds_median": float(np.median(walls)),
+        "wall_all": walls,
+        "cpu_seconds_min": min(cpus),
+        "repeat": repeat,
+    }
+
+
+def measurement(name, states, t, **extra):
+    """One timing record; `states` says which states it ran on."""
+    return {"name": name, "states": states, **t, **extra}
+
+
+# ====================================================================== peers
+def diffrax_peer(osc, *, t1, eps, rtol=1e-6, atol=1e-8, fp_tol=0.02, dt0=0.05):
+    """diffrax vmap(diffeqsolve): Tsit5, PID, sign(w) -> tanh(w/eps), horizon t1; label by
+    thresholding the final state: near (xi_S, 0) -> steady sliding, else stick-slip."""
     xs = float(osc.steady_state())
 
     def f(t, y, args):
         xi, v = y
         w = osc.V0 - v
-        mu = osc.law(jnp.abs(w))
-        return (v, -2 * osc.D * v - xi + jnp.tanh(w / eps) * mu)
+        return (v, -2 * osc.D * v - xi + jnp.tanh(w / eps) * osc.law(jnp.abs(w)))
 
     term = diffrax.ODETerm(f)
 
@@ -75,161 +107,299 @@ def peers_baseline(osc, states, *, t1, eps, rtol=1e-6, atol=1e-8, fp_tol=0.02):
                 diffrax.Tsit5(),
                 0.0,
                 t1,
-                0.05,
+                dt0,
                 (y[0], y[1]),
                 stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
                 max_steps=2_000_000,
                 saveat=diffrax.SaveAt(t1=True),
                 throw=False,
             )
-            return sol.ys[0][-1], sol.ys[1][-1], sol.stats["num_steps"]
+            return (
+                sol.ys[0][-1],
+                sol.ys[1][-1],
+                sol.stats["num_steps"],
+                sol.result == diffrax.RESULTS.successful,
+            )
 
         return jax.vmap(one)(y0)
 
-    y0 = jnp.asarray(states)
-    solve(y0[:2])  # compile
-    t0 = time.perf_counter()
-    xi, v, steps = jax.block_until_ready(solve(y0))
-    el = time.perf_counter() - t0
-    r = np.hypot(np.asarray(xi) - xs, np.asarray(v))
-    lab = np.where(r < fp_tol, jf.STEADY_SLIDING, jf.STICK_SLIP)
-    return lab, el, int(np.max(np.asarray(steps)))
+    def label(states):
+        xi, v, steps, ok = jax.block_until_ready(solve(jnp.asarray(states)))
+        r = np.hypot(np.asarray(xi) - xs, np.asarray(v))
+        lab = np.where(r < fp_tol, jf.STEADY_SLIDING, jf.STICK_SLIP)
+        return lab, int(np.max(np.asarray(steps))), bool(np.all(np.asarray(ok)))
+
+    settings = (
+        f"vmap(diffeqsolve) Tsit5, PIDController(rtol={rtol}, atol={atol}), tanh(w/{eps}), "
+        f"dt0={dt0}, t1={t1}, final-state threshold {fp_tol}"
+    )
+    return label, settings
 
 
-def time_labels(fn, repeat, stats=None):
-    fn()  # compile + warm up
-    walls, cpus = [], []
-    out = None
-    for _ in range(repeat):
-        t0, c0 = time.perf_counter(), time.process_time()
-        out = fn()
-        walls.append(time.perf_counter() - t0)
-        cpus.append(time.process_time() - c0)
-    if stats is not None:
-        stats.update(wall_all=walls, wall_median=float(np.median(walls)), cpu_min=min(cpus))
-    return out, min(walls)
+def run_peer(osc, states, repeat, **kw):
+    label, settings = diffrax_peer(osc, **kw)
+    (lab, steps, ok), t = timed(lambda: label(states), repeat)
+    return lab, measurement(
+        "diffrax tanh peer",
+        f"{len(states)} states",
+        t,
+        settings=settings,
+        max_steps=steps,
+        all_success=ok,
+        valid=ok,
+        warmed_at_timed_shape=True,
+    )
 
 
-def machine():
+def pybasin_peer(states, repeat):
+    """pyBasin on the belt case at the states given, if it is installed: its JAX solver and
+    KNN classifier with its own settings for this case. Returns (labels or None, record)."""
+    try:
+        import pybasin  # noqa: F401  (GPL: optional, import only)
+    except ImportError as e:
+        return None, {"available": False, "reason": f"not installed ({e})"}
+    rec = {"available": True, "version": _dist_version("pybasin")}
+    try:
+        import torch
+        from pybasin.basin_stability_estimator import BasinStabilityEstimator
+        from pybasin.feature_extractors.jax_feature_extractor import JaxFeatureExtractor
+        from pybasin.jax_ode_system import JaxODESystem
+        from pybasin.predictors.knn_classifier import KNNClassifier
+        from pybasin.sampler import Sampler
+        from pybasin.solvers import JaxSolver
+        from sklearn.neighbors import KNeighborsClassifier
+
+        osc = belt_case()
+        D, V0 = float(osc.D), float(osc.V0)
+        mu_inf, dmu, alpha = 0.5, 0.5, 2.0
+
+        class Belt(JaxODESystem):
+            # the tanh-regularised belt oscillator, written here from the model equations
+            def ode(self, t, y):
+                w = V0 - y[1]
+                mu = mu_inf + dmu * jnp.exp(-alpha * jnp.abs(w))
+                return jnp.array([y[1], -y[0] - 2 * D * y[1] + jnp.tanh(50.0 * w) * mu])
+
+            def get_str(self):
+                return "jaxfric belt case (tanh 50 w)"
+
+        fixed = torch.as_tensor(np.asarray(states), dtype=torch.float64)
+
+        class Fixed(Sampler):
+            # the benchmark's own states, so that labels compare state by state
+            def __init__(self):
+                super().__init__(min_limits=[-2.0, 0.0], max_limits=[2.0, 2.0], device="cpu")
+
+            def sample(self, n):
+                return fixed[:n]
+
+        params = {}
+
+        def make():
+            return BasinStabilityEstimator(
+                n=len(states),
+                ode_system=Belt(params),
+                sampler=Fixed(),
+                solver=JaxSolver(
+                    time_span=(0, 500),
+                    n_steps=500,
+                    device="cpu",
+                    rtol=1e-8,
+                    atol=1e-6,
+                    use_cache=False,
+                ),
+                feature_extractor=JaxFeatureExtractor(time_steady=400.0, normalize=False),
+                cluster_classifier=KNNClassifier(
+                    classifier=KNeighborsClassifier(n_neighbors=1),
+                    template_y0=[[0.1, 0.1], [2.0, 2.0]],
+                    labels=["FP", "LC"],
+                    ode_params=params,
+                ),
+            )
+
+        holder = {}
+
+        def run():
+            bse = make()
+            bse.estimate_bs()
+            holder["bse"] = bse
+            return bse
+
+        bse, t = timed(run, repeat)
+        lab = _pybasin_labels(holder["bse"])
+        rec.update(measurement("pyBasin", f"{len(states)} states", t, valid=lab is not None))
+        return lab, rec
+    except Exception as e:  # an API this adapter does not know: recorded, enters no ratio
+        rec.update(failed=repr(e)[:2000], valid=False)
+        return None, rec
+
+
+def _pybasin_labels(bse):
+    """pyBasin's per-state labels mapped to jaxfric codes (FP -> steady sliding, LC -> stick-
+    slip), or None if this version does not expose them."""
+    for path in (("solution", "labels"), ("labels",), ("y_pred",)):
+        obj = bse
+        try:
+            for p in path:
+                obj = getattr(obj, p)
+        except AttributeError:
+            continue
+        lab = np.asarray(obj)
+        return np.where(lab == "FP", jf.STEADY_SLIDING, jf.STICK_SLIP)
+    return None
+
+
+def _dist_version(name):
+    import importlib.metadata
+
+    try:
+        return importlib.metadata.version(name)
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
+# ====================================================================== cases
+def grid_states(g):
+    X, V = np.meshgrid(g[0], g[1], indexing="ij")
+    return np.stack([X.ravel(), V.ravel()], -1)
+
+
+def compare_labels(a, b):
     return {
-        "cpu_model": cpu_model(),
-        "nproc": os.cpu_count(),
-        "os": platform.platform(),
+        "states": int(len(a)),
+        "equal": int(np.sum(a == b)),
+        "agreement": float(np.mean(a == b)),
+        "mismatches": int(np.sum(a != b)),
     }
 
 
-def case_grid(n, n_ref, n_peer, repeat, rng, t1, eps, peer_batches=()):
+def case_grid(n, cfg, rng):
     osc = jf.BeltOscillator.paper_example(D=0.04)
     t0 = time.perf_counter()
     att = jf.find_attractors(osc)
     t_att = time.perf_counter() - t0
     g = jf.basin_grid(osc, (n, n))
-    st = {}
-    bm, t_fast = time_labels(lambda: jf.basins(osc, g, attractors=att), repeat, st)
-    X, Vv = np.meshgrid(g[0], g[1], indexing="ij")
-    allstates = np.stack([X.ravel(), Vv.ravel()], -1)
-    if n_ref is None or n_ref >= allstates.shape[0]:
-        sub = rng.permutation(allstates.shape[0])  # every state (random order for the peer)
-    else:
-        sub = rng.choice(allstates.shape[0], size=n_ref, replace=False)
-    t0 = time.perf_counter()
-    att_b = jf.find_attractors(osc, method="brute")
-    t_att_b = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    if len(sub) == allstates.shape[0]:
-        ref = jf.basins(osc, g, method="brute", attractors=att_b)
-        ref_labels = ref.labels.ravel()[sub]
-    else:
-        ref = jf.basins(osc, allstates[sub], method="brute", attractors=att_b)
-        ref_labels = ref.labels
-    t_ref = time.perf_counter() - t0
-    fast_sub = bm.labels.ravel()[sub]
-    agree_ref = float(np.mean(ref_labels == fast_sub))
-    # the peer's cost per state falls with the batch (vmap amortises its loop), so it is timed
-    # on growing batches and the largest batch is extrapolated
-    peer_series = []
-    for m in peer_batches:
-        if m < n_peer:
-            _, t_m, _ = peers_baseline(osc, allstates[sub[:m]], t1=t1, eps=eps)
-            peer_series.append({"states": m, "seconds": t_m, "seconds_per_state": t_m / m})
-    psub = sub[:n_peer]
-    plab, t_peer, steps = peers_baseline(osc, allstates[psub], t1=t1, eps=eps)
-    agree_peer = float(np.mean(plab == bm.labels.ravel()[psub]))
-    per_state_peer = t_peer / len(psub)
-    peer_series.append(
-        {"states": len(psub), "seconds": t_peer, "seconds_per_state": per_state_peer}
-    )
-    return {
+    bm, t_map = timed(lambda: jf.basins(osc, g, attractors=att), cfg["repeat"])
+    allstates = grid_states(g)
+    labels = bm.labels.ravel()
+    out = {
         "case": f"paper example D=0.04, {n}x{n} grid",
         "n_states": n * n,
-        "fast_seconds": t_fast,
-        "fast_seconds_per_state": t_fast / (n * n),
-        "fast_wall_all": st["wall_all"],
-        "fast_wall_median": st["wall_median"],
-        "fast_cpu_seconds_min": st["cpu_min"],
-        "chunk_size": bm.info["chunk_size"],
         "attractor_search_seconds_incl_compile": t_att,
-        "fractions": {jf.label_name(k): v for k, v in bm.fractions.items()},
-        "reference_subset": len(sub),
-        "reference_attractor_search_seconds_incl_compile": t_att_b,
-        "reference_seconds_incl_compile": t_ref,
-        "reference_lane_steps": ref.info["lane_iterations"],
-        "reference_label_agreement": agree_ref,
-        "reference_mismatches": int(np.sum(ref_labels != fast_sub)),
-        "reference_unresolved": int(np.sum(ref_labels == jf.UNRESOLVED)),
-        "peer_subset": len(psub),
-        "peer_seconds": t_peer,
-        "peer_batch_series": peer_series,
-        "peer_max_steps": steps,
-        "peer_horizon": t1,
-        "peer_eps": eps,
-        "peer_seconds_extrapolated_full": per_state_peer * n * n,
-        "speedup_vs_peer": per_state_peer * n * n / t_fast,
-        "peer_label_agreement_with_exact": agree_peer,
-        "min_disturbance_exact": bm.min_disturbance_exact,
+        "fast_map": measurement("jaxfric fast, whole grid", f"all {n * n}", t_map),
+        "chunk_size": bm.info["chunk_size"],
         "lane_steps": bm.info["lane_iterations"],
-        "speedup_vs_reference": t_ref / len(sub) * n * n / t_fast,
+        "fractions": {jf.label_name(k): v for k, v in bm.fractions.items()},
+        "min_disturbance_exact": bm.min_disturbance_exact,
     }
 
+    # exact brute-force reference: every state (a random subset in quick mode), two calls
+    att_b = jf.find_attractors(osc, method="brute")
+    if cfg["n_ref"] is None:
+        sub = np.arange(n * n)
+        ref_fn = lambda: jf.basins(osc, g, method="brute", attractors=att_b)
+        fast_on_sub = out["fast_map"]
+    else:
+        sub = rng.choice(n * n, size=cfg["n_ref"], replace=False)
+        ref_fn = lambda: jf.basins(osc, allstates[sub], method="brute", attractors=att_b)
+        _, t_fs = timed(lambda: jf.basins(osc, allstates[sub], attractors=att), cfg["repeat"])
+        fast_on_sub = measurement("jaxfric fast, reference states", f"{len(sub)} of the grid", t_fs)
+    ref, t_ref = timed(ref_fn, 1)
+    ref_labels = ref.labels.ravel()
+    out["reference"] = measurement("jaxfric brute", fast_on_sub["states"], t_ref)
+    out["reference_labels"] = compare_labels(ref_labels, labels[sub])
+    out["reference_labels"]["unresolved"] = int(np.sum(ref_labels == jf.UNRESOLVED))
+    out["speedup_vs_reference"] = ratio(out["reference"], fast_on_sub, "seconds")
 
-def case_samples(n, n_ref, n_peer, repeat, rng, t1, eps, peer_batches=()):
+    # the diffrax peer and jaxfric on the same random subset
+    psub = rng.permutation(n * n)[: cfg["n_peer"]]
+    plab, peer = run_peer(osc, allstates[psub], cfg["peer_repeat"], t1=cfg["peer_t1"], eps=1e-3)
+    _, t_fp = timed(lambda: jf.basins(osc, allstates[psub], attractors=att), cfg["repeat"])
+    fast_p = measurement("jaxfric fast, peer states", f"{len(psub)} of the grid", t_fp)
+    out["peer"] = peer
+    out["fast_on_peer_states"] = fast_p
+    out["peer_labels_vs_exact"] = compare_labels(plab, labels[psub])
+    out["speedup_vs_peer"] = ratio(peer, fast_p, "seconds")
+    return out
+
+
+def case_samples(n, cfg, rng):
     osc = jf.BeltOscillator.paper_example(D=0.037)
     att = jf.find_attractors(osc)
     xg, vg = jf.basin_grid(osc, (2, 2))
     s = jf.UniformSamples(n=n, x_range=(xg[0], xg[-1]), v_range=(vg[0], vg[-1]), seed=1)
-    st = {}
-    bm, t_fast = time_labels(lambda: jf.basins(osc, s, attractors=att), repeat, st)
+    bm, t_fast = timed(lambda: jf.basins(osc, s, attractors=att), cfg["repeat"])
     states = bm.states
-    sub = rng.permutation(n) if n_ref is None else rng.choice(n, size=min(n_ref, n), replace=False)
-    t0 = time.perf_counter()
-    ref = jf.basins(osc, states[sub], method="brute")
-    t_ref = time.perf_counter() - t0
-    psub = sub[:n_peer]
-    plab, t_peer, steps = peers_baseline(osc, states[psub], t1=t1, eps=eps)
-    per_state_peer = t_peer / len(psub)
-    fr, se = bm.fractions, bm.fraction_stderr
-    return {
+    fast = measurement("jaxfric fast", f"all {n} samples", t_fast)
+    if cfg["n_ref"] is None:
+        sub, fast_ref = np.arange(n), fast
+    else:
+        sub = rng.choice(n, size=min(cfg["n_ref"], n), replace=False)
+        _, t_fs = timed(lambda: jf.basins(osc, states[sub], attractors=att), cfg["repeat"])
+        fast_ref = measurement("jaxfric fast, reference states", f"{len(sub)} samples", t_fs)
+    ref, t_ref = timed(lambda: jf.basins(osc, states[sub], method="brute"), 1)
+    out = {
         "case": f"paper example D=0.037, {n} uniform samples",
         "n_states": n,
-        "fast_seconds": t_fast,
-        "fast_seconds_per_state": t_fast / n,
-        "fast_wall_all": st["wall_all"],
-        "fast_wall_median": st["wall_median"],
-        "fast_cpu_seconds_min": st["cpu_min"],
-        "fractions": {jf.label_name(k): [fr[k], se[k]] for k in fr},
+        "fast": fast,
+        "fractions": {
+            jf.label_name(k): [bm.fractions[k], bm.fraction_stderr[k]] for k in bm.fractions
+        },
         "unstable_cycle_amplitude": [c.section_amplitude for c in att.cycles],
-        "reference_subset": len(sub),
-        "reference_seconds_incl_compile": t_ref,
-        "reference_label_agreement": float(np.mean(ref.labels == bm.labels[sub])),
-        "reference_mismatches": int(np.sum(ref.labels != bm.labels[sub])),
-        "peer_subset": len(psub),
-        "peer_seconds": t_peer,
-        "peer_max_steps": steps,
-        "peer_seconds_extrapolated_full": per_state_peer * n,
-        "speedup_vs_peer": per_state_peer * n / t_fast,
-        "peer_label_agreement_with_exact": float(np.mean(plab == bm.labels[psub])),
-        "speedup_vs_reference": t_ref / len(sub) * n / t_fast,
+        "reference": measurement(
+            "jaxfric brute (attractor search included)", fast_ref["states"], t_ref
+        ),
+        "reference_labels": compare_labels(ref.labels, bm.labels[sub]),
     }
+    out["speedup_vs_reference"] = ratio(out["reference"], fast_ref, "seconds")
+    psub = (
+        sub[: cfg["n_peer"]] if len(sub) >= cfg["n_peer"] else rng.permutation(n)[: cfg["n_peer"]]
+    )
+    plab, peer = run_peer(osc, states[psub], cfg["peer_repeat"], t1=cfg["peer_t1"], eps=1e-3)
+    _, t_fp = timed(lambda: jf.basins(osc, states[psub], attractors=att), cfg["repeat"])
+    out["peer"] = peer
+    out["fast_on_peer_states"] = measurement(
+        "jaxfric fast, peer states", f"{len(psub)} samples", t_fp
+    )
+    out["peer_labels_vs_exact"] = compare_labels(plab, bm.labels[psub])
+    out["speedup_vs_peer"] = ratio(peer, out["fast_on_peer_states"], "seconds")
+    return out
+
+
+def case_pybasin(n, cfg):
+    """pyBasin's friction case 1: jaxfric (first call incl. attractor search, then warm),
+    the exact brute reference, pyBasin if installed, and diffrax at pyBasin's settings."""
+    osc = belt_case()
+    rng = np.random.default_rng(0)
+    states = np.stack([rng.uniform(-2.0, 2.0, n), rng.uniform(0.0, 2.0, n)], -1)
+    t0 = time.perf_counter()
+    att = jf.find_attractors(osc)
+    t_att = time.perf_counter() - t0
+    bm, t_fast = timed(lambda: jf.basins(osc, states, attractors=att), cfg["repeat"])
+    fast = measurement("jaxfric fast", f"{n} states", t_fast)
+    fast["first_call_seconds_incl_attractor_search"] = t_fast["first_call_seconds"] + t_att
+    ref, t_ref = timed(lambda: jf.basins(osc, states, method="brute"), 1)
+    out = {
+        "case": "pyBasin friction case 1: BeltOscillator(D=0.05, V0=1.5, ExponentialDecay(0.5, 0.5, 2)), "
+        f"x in [-2, 2], v in [0, 2], {n} uniform states (numpy seed 0)",
+        "n_states": n,
+        "fast": fast,
+        "attractor_search_seconds_incl_compile": t_att,
+        "fractions": {jf.label_name(k): v for k, v in bm.fractions.items()},
+        "reference": measurement("jaxfric brute", f"{n} states", t_ref),
+        "reference_labels": compare_labels(ref.labels, bm.labels),
+    }
+    plab, peer = run_peer(osc, states, cfg["peer_repeat"], t1=500.0, eps=0.02, rtol=1e-8, atol=1e-6)
+    peer["name"] = "diffrax tanh peer at pyBasin's settings"
+    out["diffrax_peer"] = peer
+    out["diffrax_peer_labels_vs_exact"] = compare_labels(plab, bm.labels)
+    out["speedup_vs_diffrax_peer"] = ratio(peer, fast, "seconds")
+    lab, py = pybasin_peer(states, cfg["peer_repeat"])
+    out["pybasin"] = py
+    if lab is not None and len(lab) == n:
+        out["pybasin_labels_vs_exact"] = compare_labels(lab, bm.labels)
+        out["speedup_vs_pybasin"] = ratio(py, fast, "seconds")
+    return out
 
 
 def case_scaling(sizes, repeat):
@@ -239,54 +409,36 @@ def case_scaling(sizes, repeat):
     out = []
     for n in sizes:
         g = jf.basin_grid(osc, (n, n))
-        st = {}
-        bm, t = time_labels(lambda: jf.basins(osc, g, attractors=att), repeat, st)
-        r = {
-            "n": n,
-            "n_states": n * n,
-            "seconds": t,
-            "seconds_median": st["wall_median"],
-            "us_per_state": t / (n * n) * 1e6,
-            "cpu_us_per_state": st["cpu_min"] / (n * n) * 1e6,
-            "lane_steps_per_state": bm.info["lane_iterations"] * min(4096, n * n) / (n * n),
-            "chunks": bm.info["n_chunks"],
-            "load_after": os.getloadavg(),
-        }
-        print(json.dumps(r))
+        bm, t = timed(lambda: jf.basins(osc, g, attractors=att), repeat)
+        r = measurement(
+            f"{n}x{n}",
+            f"all {n * n}",
+            t,
+            n=n,
+            us_per_state=t["seconds"] / (n * n) * 1e6,
+            cpu_us_per_state=t["cpu_seconds_min"] / (n * n) * 1e6,
+            lane_steps_per_state=bm.info["lane_iterations"] * min(4096, n * n) / (n * n),
+            chunks=bm.info["n_chunks"],
+            load_after=load_average(),
+        )
+        print(json.dumps(r), flush=True)
         out.append(r)
     return out
 
 
-def vm_hwm_mb():
-    """Peak resident set of this process image (VmHWM of /proc/self/status, MB): unlike
-    `ru_maxrss`, which Linux carries over `execve` from the forking parent, it starts afresh."""
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1]) / 1024
-    except OSError:
-        pass
-    return float("nan")
-
-
 def case_big(n):
-    """Run in a subprocess: the n x n map from scratch, time and peak RSS of this process."""
+    """Run in a subprocess: the n x n map from scratch; time and this process's own peak."""
     osc = jf.BeltOscillator.paper_example(D=0.04)
-    rss_start = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     hwm_start = vm_hwm_mb()
     t0 = time.perf_counter()
     att = jf.find_attractors(osc)
     t_att = time.perf_counter() - t0
     g = jf.basin_grid(osc, (n, n))
     jf.basins(osc, jf.basin_grid(osc, (512, 512)), attractors=att)  # compile (one chunk shape)
-    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     hwm0 = vm_hwm_mb()
     t0 = time.perf_counter()
     bm = jf.basins(osc, g, attractors=att, progress=sys.stderr.isatty())
     el = time.perf_counter() - t0
-    rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    hwm1 = vm_hwm_mb()
     return {
         "case": f"paper example D=0.04, {n}x{n} grid (subprocess)",
         "n_states": n * n,
@@ -294,21 +446,33 @@ def case_big(n):
         "seconds_after_compile": el,
         "us_per_state": el / (n * n) * 1e6,
         "attractor_search_seconds_incl_compile": t_att,
-        "peak_rss_MB_at_start": rss_start,
-        "peak_rss_MB_after_compile": rss0,
-        "peak_rss_MB_end": rss1,
-        "rss_note": "ru_maxrss (getrusage) includes the parent's peak, inherited over execve; "
-        "VmHWM is this process image's own peak",
         "vm_hwm_MB_after_imports": hwm_start,
         "vm_hwm_MB_after_compile": hwm0,
-        "vm_hwm_MB_end": hwm1,
+        "vm_hwm_MB": vm_hwm_mb(),
         "labels_MB": bm.labels.nbytes / 2**20,
         "chunk_size": bm.info["chunk_size"],
         "n_chunks": bm.info["n_chunks"],
         "lane_steps_per_state": bm.info["lane_iterations"] * 4096 / (n * n),
         "fractions": {jf.label_name(k): v for k, v in bm.fractions.items()},
-        "load_end": os.getloadavg(),
+        "load_end": load_average(),
     }
+
+
+def case_two_devices(n, repeat):
+    """Run in a subprocess started with two host devices: the n x n map sharded over both."""
+    osc = jf.BeltOscillator.paper_example(D=0.04)
+    att = jf.find_attractors(osc)
+    g = jf.basin_grid(osc, (n, n))
+    bm, t = timed(lambda: jf.basins(osc, g, attractors=att), repeat)
+    return measurement(
+        f"{n}x{n}, 2 host devices",
+        f"all {n * n}",
+        t,
+        devices=bm.info["devices"],
+        us_per_state=t["seconds"] / (n * n) * 1e6,
+        labels_sha256=hashlib.sha256(bm.labels.tobytes()).hexdigest(),
+        load_end=load_average(),
+    )
 
 
 def run_child(args, timeout, env_extra=None):
@@ -331,86 +495,13 @@ def run_child(args, timeout, env_extra=None):
     return json.loads(p.stdout.strip().splitlines()[-1]), time.perf_counter() - t0
 
 
-def case_two_devices(n, repeat):
-    """Run in a subprocess started with two host devices: the n x n map sharded over both."""
-    osc = jf.BeltOscillator.paper_example(D=0.04)
-    att = jf.find_attractors(osc)
-    g = jf.basin_grid(osc, (n, n))
-    st = {}
-    bm, t = time_labels(lambda: jf.basins(osc, g, attractors=att), repeat, st)
-    return {
-        "case": f"paper example D=0.04, {n}x{n} grid, 2 host devices (subprocess)",
-        "n_states": n * n,
-        "devices": bm.info["devices"],
-        "seconds": t,
-        "seconds_median": st["wall_median"],
-        "us_per_state": t / (n * n) * 1e6,
-        "labels_sha256": __import__("hashlib").sha256(bm.labels.tobytes()).hexdigest(),
-        "load_end": os.getloadavg(),
-    }
-
-
-def peer_scaling(sizes, t1, eps):
-    """The diffrax baseline on growing batches of the 512 x 512 grid's states (random order, seed
-    0 as in the main run); a fit t(m) = a + b m (vmap: every batch step costs a fixed overhead
-    plus a per-state part) extrapolates it to the whole grid."""
-    osc = jf.BeltOscillator.paper_example(D=0.04)
-    g = jf.basin_grid(osc, (512, 512))
-    X, Vv = np.meshgrid(g[0], g[1], indexing="ij")
-    allstates = np.stack([X.ravel(), Vv.ravel()], -1)
-    sub = np.random.default_rng(0).permutation(allstates.shape[0])
-    rows = []
-    for m in sizes:
-        _, t_m, steps = peers_baseline(osc, allstates[sub[:m]], t1=t1, eps=eps)
-        rows.append({"states": m, "seconds": t_m, "seconds_per_state": t_m / m, "max_steps": steps})
-        print(json.dumps(rows[-1]))
-    m = np.array([r["states"] for r in rows], float)
-    t = np.array([r["seconds"] for r in rows])
-    b, a = np.polyfit(m, t, 1)
-    return {
-        "rows": rows,
-        "fit_overhead_seconds": float(a),
-        "fit_seconds_per_state": float(b),
-        "fit_max_rel_residual": float(np.max(np.abs(a + b * m - t) / t)),
-        "extrapolated_seconds_512x512": float(a + b * 512 * 512),
-        "loadavg_end": os.getloadavg(),
-    }
-
-
-def big_runs(big_n, timeout):
-    out = {}
-    r, _ = run_child(["--child-big", "1024"], timeout)
-    out["rss_reference_1024"] = r
-    print(json.dumps(r))
-    r, wall = run_child(["--child-big", str(big_n)], timeout)
-    if r is not None:
-        out["big"] = r
-    else:
-        out["big_timeout_seconds"] = timeout
-        out["big_failed_n"] = big_n
-        r2, _ = run_child(["--child-big", str(big_n // 2)], timeout)
-        out["big_half"] = r2
-        if r2 is not None:
-            out["big_extrapolated_seconds"] = r2["us_per_state"] * 1e-6 * big_n * big_n
-    print(json.dumps(out.get("big", out.get("big_half"))))
-    return out
-
-
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--big-only", action="store_true", help="only the large-grid subprocesses")
     ap.add_argument("--no-big", action="store_true", help="skip the large-grid subprocesses")
     ap.add_argument("--big-n", type=int, default=4096)
-    ap.add_argument("--big-timeout", type=float, default=600.0)
+    ap.add_argument("--big-timeout", type=float, default=900.0)
     ap.add_argument("--n", type=int, default=512)
-    ap.add_argument("--n-peer", type=int, default=2048, help="states for the diffrax baseline")
-    ap.add_argument(
-        "--peer-scaling",
-        default=None,
-        help="only: diffrax baseline on batches of these sizes (comma separated) of the 512 x 512 "
-        "grid, fit and extrapolation, merged into results/basins.json",
-    )
     ap.add_argument("--child-big", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--child-2dev", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -420,100 +511,64 @@ def main():
     if args.child_2dev is not None:
         print(json.dumps(case_two_devices(args.child_2dev, repeat=3)))
         return
-    if args.peer_scaling is not None:
-        path = os.path.join(HERE, "results", "basins.json")
-        with open(path) as f:
-            res = json.load(f)
-        ps = {"loadavg_start": os.getloadavg()}
-        ps.update(peer_scaling([int(s) for s in args.peer_scaling.split(",")], 600.0, 1e-3))
-        t_fast = res["grid"]["fast_seconds"]
-        ps["speedup_vs_peer_fit"] = ps["extrapolated_seconds_512x512"] / t_fast
-        res["peer_scaling"] = ps
-        with open(path, "w") as f:
-            json.dump(res, f, indent=1)
-        print(json.dumps(ps, indent=1))
-        return
     rng = np.random.default_rng(0)
-    import jaxlib
-
-    env = {
-        "jax": jax.__version__,
-        "jaxlib": jaxlib.__version__,
-        "diffrax": diffrax.__version__,
-        "equinox": eqx.__version__,
-        "numpy": np.__version__,
-        "devices": [str(d) for d in jax.devices()],
-        "dtype": "float64",
-        "python": platform.python_version(),
-        "cpus": os.cpu_count(),
-        "machine": machine(),
-        "loadavg_start": os.getloadavg(),
-        "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-    }
-    print(env)
-    res = {"env": env}
+    env = run_record(*DISTS)
+    env["devices"] = [str(d) for d in jax.devices()]
+    env["dtype"] = "float64"
+    print(json.dumps(env), flush=True)
+    if args.quick:
+        cfg = dict(n_ref=1024, n_peer=256, repeat=1, peer_repeat=1, peer_t1=600.0, n_py=256)
+        n = min(args.n, 128)
+    else:
+        cfg = dict(n_ref=None, n_peer=2048, repeat=3, peer_repeat=2, peer_t1=600.0, n_py=2000)
+        n = args.n
+    res = {"env": env, "mode": "quick" if args.quick else "full", "config": cfg}
     name = "basins_quick.json" if args.quick else "basins.json"
     path = os.path.join(HERE, "results", name)
     os.makedirs(os.path.join(HERE, "results"), exist_ok=True)
 
-    keep = {}
-    if args.no_big and not args.quick and os.path.exists(path):
-        with open(path) as f:
-            old = json.load(f)
-        big_keys = ("rss_reference_1024", "big", "big_half", "big_extrapolated_seconds")
-        keep = {k: old[k] for k in big_keys if k in old}
-        if keep:
-            keep["big_runs_from"] = {k: old["env"].get(k) for k in ("started_utc", "loadavg_start")}
-
     def save():
-        res.update(keep)
-        res["env"]["loadavg_end"] = os.getloadavg()
+        finish_record(env)
         with open(path, "w") as f:
-            json.dump(res, f, indent=1)
+            json.dump(res, f, indent=1, default=float)
 
-    if not args.big_only:
-        if args.quick:
-            kw = dict(n_ref=1024, n_peer=32, repeat=1, t1=600.0, eps=1e-3)
-            n = min(args.n, 256)
-        else:
-            kw = dict(n_ref=None, n_peer=args.n_peer, repeat=3, t1=600.0, eps=1e-3)
-            n = args.n
-        r1 = case_grid(n, rng=rng, peer_batches=(128, 512), **kw)
-        print(json.dumps(r1, indent=1))
-        res["grid"] = r1
+    t_start = time.perf_counter()
+    for key, fn in (
+        ("grid", lambda: case_grid(n, cfg, rng)),
+        ("samples", lambda: case_samples(5000 if not args.quick else 1000, cfg, rng)),
+        ("pybasin_case", lambda: case_pybasin(cfg["n_py"], cfg)),
+    ):
+        res[key] = fn()
+        print(json.dumps(res[key], default=float), flush=True)
         save()
-        r2 = case_samples(5000, rng=rng, **kw)
-        print(json.dumps(r2, indent=1))
-        res["samples"] = r2
+    if not args.quick:
+        res["scaling"] = case_scaling([128, 256, 512, 1024], repeat=2)
         save()
-        if not args.quick:
-            res["scaling"] = case_scaling([128, 256, 512, 1024], repeat=2)
-            save()
-            r, _ = run_child(
-                ["--child-2dev", str(n)],
-                args.big_timeout,
-                {"XLA_FLAGS": "--xla_force_host_platform_device_count=2"},
+        r, _ = run_child(
+            ["--child-2dev", str(n)],
+            args.big_timeout,
+            {"XLA_FLAGS": "--xla_force_host_platform_device_count=2"},
+        )
+        if r is not None:
+            own = jf.basins(
+                jf.BeltOscillator.paper_example(D=0.04),
+                jf.basin_grid(jf.BeltOscillator.paper_example(D=0.04), (n, n)),
+            ).labels
+            r["labels_identical_to_one_device"] = (
+                r.pop("labels_sha256") == hashlib.sha256(own.tobytes()).hexdigest()
             )
-            if r is not None:
-                import hashlib
-
-                own = jf.basins(
-                    jf.BeltOscillator.paper_example(D=0.04),
-                    jf.basin_grid(jf.BeltOscillator.paper_example(D=0.04), (n, n)),
-                ).labels
-                r["labels_identical_to_one_device"] = (
-                    r.pop("labels_sha256") == hashlib.sha256(own.tobytes()).hexdigest()
-                )
-                r["speedup_vs_one_device"] = res["grid"]["fast_seconds"] / r["seconds"]
-            res["two_devices"] = r
-            print(json.dumps(r))
-            save()
-    if not args.quick and not args.no_big:
-        if args.big_only and os.path.exists(path):
-            with open(path) as f:
-                res = {**json.load(f), **{k: v for k, v in res.items() if k != "env"}}
-        res.update(big_runs(args.big_n, args.big_timeout))
+            r["speedup_vs_one_device"] = ratio(res["grid"]["fast_map"], r, "seconds")
+        res["two_devices"] = r
         save()
+        if not args.no_big:
+            for key, m in (("big_1024", 1024), ("big", args.big_n)):
+                r, wall = run_child(["--child-big", str(m)], args.big_timeout)
+                res[key] = r if r is not None else {"failed_or_timeout_seconds": wall, "n": m}
+                print(json.dumps(res[key]), flush=True)
+                save()
+    res["total_seconds"] = time.perf_counter() - t_start
+    save()
+    print("wrote", path)
 
 
 if __name__ == "__main__":

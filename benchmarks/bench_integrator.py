@@ -555,7 +555,9 @@ def target_section(osc, cfg):
     for n in cfg["target_Ns"]:
         for dname in DTYPES:
             c = ceiling_of(rows, n, dname)
-            e = next(r for r in rows if r["N"] == n and r["dtype"] == dname and r["method"] == "exact")
+            e = next(
+                r for r in rows if r["N"] == n and r["dtype"] == dname and r["method"] == "exact"
+            )
             ratios[f"exact/ceiling {dname} N={n}"] = ratio(e, c or {}, "traj_steps_per_s")
             log({k: v["value"] for k, v in ratios.items()})
     return {
@@ -633,9 +635,13 @@ def jaxfric_settings(cfg):
     for solver, dts in cfg["jf_dts"].items():
         for dt in dts:
             if (solver, dt) != ("rk4", DT):
-                out.append((f"jaxfric exact {solver} float64 dt={dt}", "exact", solver, dt, "float64"))
+                out.append(
+                    (f"jaxfric exact {solver} float64 dt={dt}", "exact", solver, dt, "float64")
+                )
     out.append(("jaxfric exact rk4 float32 dt=0.01", "exact", "rk4", DT, "float32"))
-    out.append((f"jaxfric smooth rk4 float64 dt=0.01 eps={EPS_SMOOTH}", "smooth", "rk4", DT, "float64"))
+    out.append(
+        (f"jaxfric smooth rk4 float64 dt=0.01 eps={EPS_SMOOTH}", "smooth", "rk4", DT, "float64")
+    )
     return out
 
 
@@ -752,7 +758,13 @@ def accuracy_and_peers(osc, cfg):
                 for i in range(n_sp)
             ]
         except Exception as e:  # record the failure: it enters no ratio
-            pts[k] = {"name": k, "tier": "scipy", "family": "scipy", "valid": False, "failed": repr(e)}
+            pts[k] = {
+                "name": k,
+                "tier": "scipy",
+                "family": "scipy",
+                "valid": False,
+                "failed": repr(e),
+            }
             log(pts[k])
             continue
         t_run = time.perf_counter() - t0
@@ -801,7 +813,11 @@ def equal_accuracy_ratios(tier_pts, peer_family):
             best = min(ok, key=lambda c: c["seconds_per_trajectory"])
             out[k] = ratio(p, best, "seconds_per_trajectory", kind="equal or better accuracy")
         else:
-            out[k] = {"value": None, "excluded": "no measured jaxfric setting as accurate", "peer": p}
+            out[k] = {
+                "value": None,
+                "excluded": "no measured jaxfric setting as accurate",
+                "peer": p,
+            }
         out[k]["at_default_dt"] = ratio(p, default, "seconds_per_trajectory", kind="default dt")
     return out
 
@@ -929,14 +945,18 @@ def main():
             ).strip()
         },
     )
-    dev["speedup_2_vs_1"] = ratio(dev["runs"]["exact_dev1"], dev["runs"]["exact_dev2"], "run_seconds")
+    dev["speedup_2_vs_1"] = ratio(
+        dev["runs"]["exact_dev1"], dev["runs"]["exact_dev2"], "run_seconds"
+    )
     res["devices"] = dev
     log({"devices": dev})
 
     # memory: the 1e6 children; a quick run measures one small child instead
     mem = {r["name"]: r["vm_hwm_MB"] for r in scan["rows"] if r.get("subprocess")}
     if not mem:
-        m = run_child(dict(task="big", n=cfg["mem_n"], t1=cfg["scan_t1"], dtype="float64", method="exact"))
+        m = run_child(
+            dict(task="big", n=cfg["mem_n"], t1=cfg["scan_t1"], dtype="float64", method="exact")
+        )
         res["memory_child"] = m
         mem = {f"exact float64 N={cfg['mem_n']}": m["vm_hwm_MB"]}
     res["memory"] = {
