@@ -1,0 +1,151 @@
+"""Strict checks of `jf.simulate` against an independent scipy event-driven reference:
+convergence orders fitted over several steps (DP5 with several events inside one step, custom
+Butcher tableaus of orders 2-4) and a custom copy of RK4 equal to the built-in one."""
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import jaxfric as jf
+
+
+def reference(osc, y0, t1, rtol=1e-13, atol=1e-15):
+    """scipy DOP853 on each slip phase, terminal event on w = 0, stick test
+    |xi + 2 D V0| <= mu(0), analytic stick phase (xi' = V0 until xi + 2 D V0 = mu(0)).
+    Exponential law only (written out here). Returns (final state, stick count)."""
+    D, V0 = float(osc.D), float(osc.V0)
+    mu_inf, dmu, alpha = (float(getattr(osc.law, k)) for k in ("mu_inf", "dmu", "alpha"))
+    mu0 = mu_inf + dmu
+    xi, v, t, n_sticks = float(y0[0]), float(y0[1]), 0.0, 0
+
+    def sticks(xi):
+        return abs(xi + 2 * D * V0) <= mu0
+
+    w = V0 - v
+    mode = 1 if w > 0 else (-1 if w < 0 else (0 if sticks(xi) else 1))
+    n_sticks += mode == 0
+    while t < t1:
+        if mode == 0:
+            t_exit = t + (mu0 - 2 * D * V0 - xi) / V0
+            if t_exit >= t1:
+                return np.array([xi + V0 * (t1 - t), V0]), n_sticks
+            xi, v, t, mode = mu0 - 2 * D * V0, V0, t_exit, 1
+            continue
+        s = float(mode)
+
+        def f(tt, y, s=s):
+            z = min(-alpha * s * (V0 - y[1]), 700.0)
+            return [y[1], -2 * D * y[1] - y[0] + s * (mu_inf + dmu * math.exp(z))]
+
+        def ev(tt, y, s=s):
+            return s * (V0 - y[1])
+
+        ev.terminal, ev.direction = True, -1
+        sol = solve_ivp(f, (t, t1), [xi, v], method="DOP853", rtol=rtol, atol=atol, events=ev)
+        assert sol.status >= 0
+        if sol.status == 0:
+            return sol.y[:, -1], n_sticks
+        t, xi, v = float(sol.t_events[0][0]), float(sol.y_events[0][0][0]), V0
+        if sticks(xi):
+            mode, n_sticks = 0, n_sticks + 1
+        else:
+            mode = -mode
+    return np.array([xi, v]), n_sticks
+
+
+OSC = jf.BeltOscillator.paper_example(D=0.03)
+_D, _V0 = float(OSC.D), float(OSC.V0)
+# a stick exit inside the first step, short stick phases, reversals through w = 0
+Y0 = np.array([[0.4 - 2 * _D * _V0 - 0.2 * _V0, _V0], [-0.5, 1.5], [1.5, 1.0]])
+T1 = 20.0
+_REF = {}
+
+
+def refs():
+    if not _REF:
+        _REF["y"] = [reference(OSC, y, T1) for y in Y0]
+    return _REF["y"]
+
+
+def errors(solver, dts):
+    r = refs()
+    out = []
+    for dt in dts:
+        sol = jf.simulate(OSC, jnp.asarray(Y0), T1, dt=dt, solver=solver)
+        assert bool(np.all(np.asarray(sol.success)))
+        for i in range(len(Y0)):
+            assert int(sol.n_sticks[i]) == r[i][1], (dt, i)
+        out.append(max(np.abs(np.asarray(sol.y1[i]) - r[i][0]).max() for i in range(len(Y0))))
+    return np.array(out)
+
+
+def fitted_order(dts, errs):
+    return float(np.polyfit(np.log(dts), np.log(errs), 1)[0])
+
+
+def test_reference_has_stick_phases():
+    assert all(n >= 3 for _, n in refs())
+
+
+def test_dp5_convergence_order_with_events_inside_steps():
+    # replaces "8x smaller error for 4x smaller dt": the fitted order and every local one
+    dts = np.array([0.4, 0.2, 0.1, 0.05, 0.025])
+    e = errors("dp5", dts)
+    assert abs(fitted_order(dts, e) - 5) < 0.3, e
+    local = np.diff(np.log(e)) / np.diff(np.log(dts))
+    assert np.all((local > 4.6) & (local < 5.6)), local
+
+
+KUTTA3 = jf.ButcherTableau(
+    name="kutta3", order=3, c=(0.0, 0.5, 1.0), a=((), (0.5,), (-1.0, 2.0)), b=(1 / 6, 2 / 3, 1 / 6)
+)
+RULE38 = jf.ButcherTableau(
+    name="rk4-3/8",
+    order=4,
+    c=(0.0, 1 / 3, 2 / 3, 1.0),
+    a=((), (1 / 3,), (-1 / 3, 1.0), (1.0, -1.0, 1.0)),
+    b=(1 / 8, 3 / 8, 3 / 8, 1 / 8),
+)
+HEUN2 = jf.ButcherTableau(name="heun2", order=2, c=(0.0, 1.0), a=((), (1.0,)), b=(0.5, 0.5))
+
+
+@pytest.mark.parametrize(
+    "tab,dts",
+    [
+        pytest.param(HEUN2, [0.02, 0.01, 0.005, 0.0025], marks=pytest.mark.slow),
+        pytest.param(KUTTA3, [0.1, 0.05, 0.025, 0.0125], marks=pytest.mark.slow),
+        (RULE38, [0.2, 0.1, 0.05, 0.025]),
+    ],
+    ids=lambda x: getattr(x, "name", None),
+)
+def test_custom_tableau_convergence_order_across_switches(tab, dts):
+    dts = np.array(dts)
+    e = errors(tab, dts)
+    assert abs(fitted_order(dts, e) - tab.order) < 0.3, (tab.name, e)
+
+
+def test_custom_copy_of_rk4_equals_builtin():
+    copy = jf.ButcherTableau(
+        name="my-rk4",
+        order=4,
+        c=(0.0, 0.5, 0.5, 1.0),
+        a=((), (0.5,), (0.0, 0.5), (0.0, 0.0, 1.0)),
+        b=(1 / 6, 1 / 3, 1 / 3, 1 / 6),
+    )
+    a = jf.simulate(OSC, jnp.asarray(Y0), T1, dt=0.05, solver=copy)
+    b = jf.simulate(OSC, jnp.asarray(Y0), T1, dt=0.05, solver="rk4")
+    np.testing.assert_allclose(np.asarray(a.y1), np.asarray(b.y1), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(np.asarray(a.n_sticks), np.asarray(b.n_sticks))
+
+
+@pytest.mark.xfail(
+    strict=True, reason="simulate accepts a tableau whose weights do not sum to 1 (bad input)"
+)
+def test_inconsistent_tableau_rejected():
+    # b does not sum to one: not a consistent method
+    with pytest.raises(ValueError):
+        bad = jf.ButcherTableau(name="bad", order=2, c=(0.0, 1.0), a=((), (1.0,)), b=(0.5, 0.4))
+        jf.simulate(OSC, jnp.asarray(Y0[0]), 1.0, solver=bad)
