@@ -154,10 +154,59 @@ def test_multistart_escapes_a_bad_start():
 
 
 def test_float32_dtype_kept():
-    mu = _data(8).astype(np.float32)
+    mu64 = _data(8)
+    mu = mu64.astype(np.float32)
     fit = jf.fit_friction("exponential", W.astype(np.float32), mu)
     assert fit.values.dtype == jnp.float32 and fit.covariance.dtype == jnp.float32
-    np.testing.assert_allclose(fit.values, [0.25, 0.15, 2.0], atol=0.3)
+    # the float32 optimum is the float64 one (scipy curve_fit on the same rounded data) to a
+    # small fraction of its standard error, and so are the standard errors
+    popt, pcov = _curve_fit(
+        _exp, W.astype(np.float32).astype(float), mu.astype(float), p0=[0.25, 0.15, 2.0]
+    )
+    se = np.sqrt(np.diag(pcov))
+    np.testing.assert_array_less(np.abs(np.asarray(fit.values, float) - popt), 0.02 * se)
+    np.testing.assert_allclose(np.asarray(fit.stderr, float), se, rtol=1e-3)
+
+
+# --------------------------------------------------------------------------- initial guesses
+def test_initial_guess_exponential_close_and_fit_from_it_recovers_truth():
+    mu = np.asarray(TRUE(W))
+    g = jf.initial_guess("exponential", W, mu)
+    assert isinstance(g, jf.ExponentialDecay)
+    assert abs(float(g.mu_inf) - 0.25) < 0.01
+    assert abs(float(g.dmu) - 0.15) < 0.05
+    assert 1.0 < float(g.alpha) < 3.0
+    # without data near w = 0 the guess is rougher; from either, the fit reaches the truth
+    for w in (W, np.linspace(0.5, 3.0, 30)):
+        mu = np.asarray(TRUE(w))
+        fit = jf.fit_friction(jf.initial_guess("exponential", w, mu), w, mu)
+        np.testing.assert_allclose(np.asarray(fit.values), [0.25, 0.15, 2.0], rtol=1e-7)
+
+
+def test_initial_guess_cubic_is_the_least_squares_polynomial():
+    k = dict(mu0=0.4, k1=-0.3, k2=0.05, k3=0.02)
+    mu = np.asarray(jf.Cubic(**k)(W))
+    g = jf.initial_guess(jf.Cubic, W, mu)
+    for name, v in k.items():
+        assert float(getattr(g, name)) == pytest.approx(v, abs=1e-10)
+
+
+def test_initial_guess_popp_stelter_and_stribeck_levels():
+    ps = jf.PoppStelter(mu0=0.4, dmu=0.15, vm=1.2)
+    g = jf.initial_guess("popp-stelter", W, np.asarray(ps(W)))
+    assert abs(float(g.vm) - 1.2) <= W[1] - W[0]  # the measured minimum, to grid resolution
+    fit = jf.fit_friction(g, W, np.asarray(ps(W)))
+    np.testing.assert_allclose(np.asarray(fit.values), [0.4, 0.15, 1.2], rtol=1e-6)
+    st = jf.Stribeck(mu_c=0.25, mu_s=0.4, v_s=0.4, delta=1.0, viscous=0.01)
+    mu = np.asarray(st(W))
+    g = jf.initial_guess("stribeck", W, mu)
+    assert float(g.mu_c) == pytest.approx(mu.min()) and abs(float(g.mu_s) - 0.4) < 0.05
+    assert float(g.viscous) == pytest.approx(0.01, abs=2e-3)
+
+
+def test_initial_guess_without_heuristic_names_itself():
+    with pytest.raises(ValueError, match="initial_guess"):
+        jf.initial_guess(jf.Tabulated, W, np.asarray(TRUE(W)))
 
 
 # --------------------------------------------------------------------------- coverage
@@ -565,3 +614,21 @@ def test_trajectory_fit_bad_input():
         jf.fit_trajectory(osc, np.linspace(1, 0.1, 10), np.zeros(10))
     with pytest.raises(ValueError, match="same length"):
         jf.fit_trajectory(osc, np.linspace(0.1, 1, 10), np.zeros(9))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [11, 12, 13])
+def test_trajectory_fit_exact_switch_on_finer_exact_data(seed):
+    # data from the exact switch at a 10x finer step than the fit's, noise per seed: the fit
+    # is not checked against its own discretisation
+    osc = jf.BeltOscillator.paper_example(D=0.03)
+    y0 = jnp.array([float(osc.steady_state()) + 0.8, 0.0])
+    ts, xi, sol = _recording(osc, y0, 20.0, 150, 0.002, seed, dt=0.001, switch="exact")
+    assert int(sol.n_sticks) >= 2
+    osc0 = osc.replace(mu_inf=0.23, dmu=0.17, alpha=3.0)
+    fit = jf.fit_trajectory(osc0, ts, xi, y0=y0, switch="exact", dt=0.01)
+    assert int(fit.result) == 0
+    truth = np.array([0.25, 0.15, 3.6])
+    ci = np.asarray(fit.ci95)
+    assert np.all((ci[:, 0] <= truth) & (truth <= ci[:, 1])), (fit.values, ci)
+    assert abs(float(fit.sigma) - 0.002) < 0.0004
