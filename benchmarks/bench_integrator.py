@@ -344,8 +344,9 @@ def scipy_event_driven(osc, y0, t1, *, method, rtol, atol):
             z = min(-alpha * s * (V0 - y[1]), 700.0)  # trial points past the event: no overflow
             return [y[1], -2 * D * y[1] - y[0] + s * (mu_inf + dmu * math.exp(z))]
 
-        def ev(tt, y, s=s):
-            return s * (V0 - y[1])
+        def ev(tt, y, s=s, t_start=t):
+            # a phase starting on w = 0 (after a reversal) must not end at its own start
+            return s * (V0 - y[1]) if tt > t_start + 1e-12 else 1.0
 
         ev.terminal = True
         ev.direction = -1

@@ -59,9 +59,11 @@ class Reference:
 
         return f
 
-    def w_event(self, s):
+    def w_event(self, s, t_start=-math.inf):
+        # a phase that starts on w = 0 (after a reversal) must not end at its own start: the
+        # event is blind for the first 1e-12 time units
         def ev(t, y):
-            return s * (self.V0 - y[1])
+            return s * (self.V0 - y[1]) if t > t_start + 1e-12 else 1.0
 
         ev.terminal, ev.direction = True, -1
         return ev
@@ -158,7 +160,7 @@ class Reference:
                 method="DOP853",
                 rtol=RTOL,
                 atol=ATOL,
-                events=[self.w_event(s), disc, sec],
+                events=[self.w_event(s, t), disc, sec],
             )
             amps += [p[0] - self.xs for p in sol.y_events[2] if p[0] > self.xs]
             if len(amps) >= 6 and np.ptp(amps[-6:]) < 1e-9:
@@ -186,7 +188,7 @@ class Reference:
                 method="DOP853",
                 rtol=RTOL,
                 atol=ATOL,
-                events=self.w_event(s),
+                events=self.w_event(s, t),
                 first_step=1e-6,
             )
             if sol.status != 1:

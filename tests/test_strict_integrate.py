@@ -40,8 +40,9 @@ def reference(osc, y0, t1, rtol=1e-13, atol=1e-15):
             z = min(-alpha * s * (V0 - y[1]), 700.0)
             return [y[1], -2 * D * y[1] - y[0] + s * (mu_inf + dmu * math.exp(z))]
 
-        def ev(tt, y, s=s):
-            return s * (V0 - y[1])
+        def ev(tt, y, s=s, t_start=t):
+            # a phase starting on w = 0 (after a reversal) must not end at its own start
+            return s * (V0 - y[1]) if tt > t_start + 1e-12 else 1.0
 
         ev.terminal, ev.direction = True, -1
         sol = solve_ivp(f, (t, t1), [xi, v], method="DOP853", rtol=rtol, atol=atol, events=ev)
