@@ -1,7 +1,7 @@
-"""The basin work queue and lane kernel after the speed-ups: labels must not depend on how
-often the lanes are refilled or how many lanes there are, and the one-root event step must
-reproduce the two-root formulation (separate Hermite roots for the stick line and the section,
-earliest wins) bit for bit. The fast path is checked against the brute-force reference."""
+"""The basin work queue on the integrator core: labels must not depend on how often the lanes
+are refilled or how many lanes there are, and a lane retired at a section crossing is exactly
+where the core's own section stop puts it. The fast path is checked against the brute-force
+reference."""
 
 import equinox as eqx
 import jax
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import jaxfric as jf
-from jaxfric._basins import _kernel as K
+from jaxfric import _integrate as core
 from jaxfric._basins._classify import label_states
 
 
@@ -45,50 +45,28 @@ def test_labels_independent_of_refill_and_lanes(paper04):
     assert set(np.unique(ref)) == {jf.STEADY_SLIDING, jf.STICK_SLIP}
 
 
-def _two_root_step(osc, ln, dt):
-    """The event timing of the kernel written with two root finds (stick line, section) and
-    the earlier crossing taken, as before the one-root form."""
-    V0 = osc.V0
-    pr = K.propose(osc, ln)
-    xi1, v1, a1 = pr
-    h = ln.h
-    retry = ln.pend != K.PEND_NONE
-    w0 = ln.d * (V0 - ln.v)
-    w1 = ln.d * (V0 - v1)
-    line = (~retry) & (((w0 > 0) & (w1 <= 0)) | ((w0 == 0) & (w1 < 0)))
-    sec = (~retry) & (ln.d > 0) & (ln.v > 0) & (v1 <= 0)
-    inf = jnp.inf
-    s_line = jnp.where(line, K.hermite_root(ln.v - V0, v1 - V0, h * ln.a, h * a1), inf)
-    s_sec = jnp.where(sec, K.hermite_root(ln.v, v1, h * ln.a, h * a1), inf)
-    assert_excl = jnp.all(~(line & sec))
-    s = jnp.clip(jnp.minimum(s_line, s_sec), 1e-6, 1.0)
-    typ = jnp.where(s_line <= s_sec, K.PEND_LINE, K.PEND_SECTION).astype(jnp.int32)
-    event = line | sec
-    return event, jnp.where(event, s * h, dt), jnp.where(event, typ, K.PEND_NONE), assert_excl
-
-
-def test_one_root_step_equals_two_root_form(paper04):
-    osc, _, _ = paper04
-    rng = np.random.default_rng(3)
+def test_retired_lane_is_the_core_section_crossing(paper04):
+    """States on the section below the unstable cycle are labelled at their first return; the
+    queue's lane is then exactly the core's located crossing (same steps, same events), and the
+    crossing is on the section to round-off."""
+    osc, att, _ = paper04
     xs = float(osc.steady_state())
-    n = 512
-    xi = jnp.asarray(xs + rng.uniform(-1.5, 1.5, n))
-    v = jnp.asarray(rng.uniform(-1.5, float(osc.V0) + 0.5, n))
-    dt = 0.05
-
-    @eqx.filter_jit
-    def run(osc, xi, v):
-        ln = K.make_lanes(osc, xi, v, dt)
-
-        def body(ln, _):
-            event, h_ref, pend_ref, excl = _two_root_step(osc, ln, dt)
-            new, ev = K.step(osc, ln, dt)
-            ok = jnp.all(new.h == h_ref) & jnp.all(new.pend == pend_ref) & excl
-            return new, (ok, jnp.sum(event), jnp.sum(ev.section), jnp.sum(ev.stuck))
-
-        return jax.lax.scan(body, ln, None, length=400)[1]
-
-    ok, n_ev, n_sec, n_stuck = (np.asarray(a) for a in run(osc, xi, v))
-    assert ok.all()
-    # the comparison covered events of both kinds
-    assert n_ev.sum() > 100 and n_sec.sum() > 10 and n_stuck.sum() > 10
+    amps = np.linspace(0.06, 0.23, 35)  # (fp_tol = 0.05: not labelled by convergence first)
+    xi, v = jnp.asarray(xs + amps), jnp.zeros(amps.size)
+    tb = att.tables(osc)
+    f = eqx.filter_jit(
+        lambda o, t, x, u: label_states(o, t, x, u, method="fast", lanes=8, return_states=True)
+    )
+    lab, _, t_end, xi_end, v_end = (np.asarray(a) for a in f(osc, tb, xi, v))
+    assert np.all(lab == jf.STEADY_SLIDING)
+    st = core.init_lanes(osc, xi, v, 0.0)
+    st = jax.jit(
+        lambda s: core.run_lanes(osc, s, 1e3, dt=float(tb.dt), stop_at_section=True)
+    )(st)
+    assert np.all(np.asarray(st.stop) == core.STOP_SECTION)
+    np.testing.assert_array_equal(t_end, np.asarray(st.t))
+    np.testing.assert_array_equal(xi_end, np.asarray(st.xi))
+    assert np.all(v_end == 0.0)
+    # one revolution, and the amplitude decays (inside the unstable cycle)
+    assert np.all((t_end > 5.5) & (t_end < 7.0))
+    assert np.all(xi_end - xs < amps)

@@ -37,13 +37,17 @@ _C_SECTION = 13  # section crossing located: the lane stops there
 
 class Proposal(NamedTuple):
     """The RK step of every lane (length `h`; `xi1`, `v1`, `a1` at its end) and what the
-    iteration will do with it (`case`, a `_C_*` code)."""
+    iteration will do with it (`case`, a `_C_*` code). The exact switch also carries the
+    Newton correction `delta` of the step length onto the event it is locating and the
+    relative length `theta` of the first trial step of a new event (None for the smooth one)."""
 
     xi1: Array
     v1: Array
     a1: Array
     case: Array
     h: Array
+    delta: Array | None = None
+    theta: Array | None = None
 
 
 _Proposal = Proposal

@@ -112,8 +112,18 @@ def _exact_propose(
         converged, located, jnp.where(before, _C_REFINE, _C_REFINE_PAST)
     )
     fresh_case = jnp.where(trunc, _C_SLIP_END, _C_SLIP)
+    # seed of the first trial step of a new event (a crossing of w = 0 or of the section, or
+    # the extremum of a possible touch)
+    if stop_at_section:
+        seed_target = jnp.where(sec_crossed & ~crossed, 0.0, V0)
+    else:
+        seed_target = V0
+    theta = _crossing_guess(sg(st.v), sg(v1), sg(st.a), sg(h), sg(seed_target))
     if grazing:
-        graze, _ = _graze_candidate(g0, g1, -s * h * st.a, -s * h * a1)
+        graze, th_graze = _graze_candidate(
+            sg(g0), sg(g1), sg(-s * h * st.a), sg(-s * h * a1)
+        )
+        theta = jnp.where(graze & ~crossed, th_graze, theta)
         fresh_case = jnp.where(graze & (h > 0), _C_GRAZE, fresh_case)
         # the RK step to the Hermite extremum: crossed -> locate the crossing in [0, h]; not
         # crossed -> a near miss, the (shorter) step is accepted
@@ -132,7 +142,7 @@ def _exact_propose(
     )
     active = (st.result == RESULTS.success) & (st.t < t_target) & (st.stop == STOP_NONE)
     case = jnp.where(active, jnp.where(finite, case, _C_NONFINITE), _C_FROZEN)
-    return _Proposal(xi1, v1, a1, case.astype(jnp.int32), h)
+    return _Proposal(xi1, v1, a1, case.astype(jnp.int32), h, delta, theta)
 
 
 def _exact_accept(
@@ -143,6 +153,7 @@ def _exact_accept(
     stop_at_section: bool = False,
     stop_at_stick: bool = False,
     grazing: bool = True,
+    stats: bool = True,
 ):
     """The event logic of one exact-switch iteration given the proposal
     `pr = _exact_propose(...)`: each field is a select on the case of a few cheap values."""
@@ -151,7 +162,7 @@ def _exact_accept(
     D, V0 = osc.D, osc.V0
     mu0 = osc.mu_static
     # (no lane refining an event sticks, so for stick lanes h is the nominal step)
-    xi1, v1, a1, case, h = pr
+    xi1, v1, a1, case, h, delta, theta = pr
     vV0 = jnp.broadcast_to(V0, st.v.shape).astype(dtype)
 
     def sel(default, *pairs):
@@ -161,11 +172,7 @@ def _exact_accept(
         return out
 
     # accepted event: implicit-function-theorem correction (value ~ round-off, exact gradient)
-    if stop_at_section:
-        target = jnp.where(st.ev == EV_SECTION, 0.0, V0)
-    else:
-        target = V0
-    delta, a1_ok, a1_safe = _event_delta(target, v1, a1)
+    a1_ok = lax.stop_gradient(a1) != 0
     xi_ev = xi1 + sg(v1) * delta
     # reversal: friction mu(0) in the new direction -s
     s_rev = jnp.where(st.mode == SLIP_BACKWARD, 1.0, -1.0).astype(dtype)
@@ -240,17 +247,7 @@ def _exact_accept(
     h_newton = sg(h + delta)
     bad = ~a1_ok | (h_newton <= lo) | (h_newton >= hi)
     h_next = jnp.where(bad, 0.5 * (lo + hi), h_newton)
-    th_cross = _crossing_guess(sg(st.v), sg(v1), sg(st.a), sg(h), sg(V0))
-    if stop_at_section:
-        th_sec = _crossing_guess(sg(st.v), sg(v1), sg(st.a), sg(h), 0.0)
-        th_cross = jnp.where(case == _C_SEC_EVENT, th_sec, th_cross)
-    if grazing:
-        s = jnp.where(st.mode == SLIP_BACKWARD, -1.0, 1.0).astype(dtype)
-        g0 = s * (V0 - st.v)
-        g1 = s * (V0 - v1)
-        _, th_graze = _graze_candidate(sg(g0), sg(g1), sg(-s * h * st.a), sg(-s * h * a1))
-        th_cross = jnp.where(case == _C_GRAZE, th_graze, th_cross)
-    h_ev_new = jnp.where(new_event, sg(th_cross * h), jnp.where(refine, h_next, st.h_ev))
+    h_ev_new = jnp.where(new_event, sg(theta * h), jnp.where(refine, h_next, st.h_ev))
     lo_new = jnp.where(new_event, 0.0, lo)
     hi_new = jnp.where(new_event, sg(h), hi)
     n_iter_new = jnp.where(new_event, 0, jnp.where(refine, st.n_iter + 1, st.n_iter))
@@ -267,14 +264,17 @@ def _exact_accept(
     ).astype(jnp.int32)
 
     entered_stick = case == _C_TO_STICK
-    n_sticks = st.n_sticks + entered_stick.astype(jnp.int32)
-    first = jnp.where(
-        entered_stick & jnp.isinf(st.first_stick_time), t_new, st.first_stick_time
-    )
     moved = slip_ok | on_line
     if stop_at_section:
         moved = moved | (case == _C_SECTION)
-    n_steps = st.n_steps + moved.astype(jnp.int32)
+    if stats:
+        n_sticks = st.n_sticks + entered_stick.astype(jnp.int32)
+        first = jnp.where(
+            entered_stick & jnp.isinf(st.first_stick_time), t_new, st.first_stick_time
+        )
+        n_steps = st.n_steps + moved.astype(jnp.int32)
+    else:
+        n_sticks, first, n_steps = st.n_sticks, st.first_stick_time, st.n_steps
     result = jnp.where(case == _C_NONFINITE, RESULTS.nonfinite, st.result)
     stop = st.stop
     if stop_at_section:
@@ -309,7 +309,8 @@ class ExactSwitch(AbstractSwitch):
     **Fields (static):** `tab`; `max_event_iterations` (Newton cap per event); `stop_at_section`
     (stop a lane at its first downward crossing of `xi' = 0`, i.e. of the section
     `xi' = 0, xi > xi_S`); `stop_at_stick` (stop a lane where it first sticks); `grazing`
-    (detect touches of `w = 0` inside a step, default True).
+    (detect touches of `w = 0` inside a step, default True); `stats` (count sticks and steps,
+    record the first stick time; default True; a loop that does not read them saves the work).
     """
 
     tab: ButcherTableau = eqx.field(static=True)
@@ -317,6 +318,7 @@ class ExactSwitch(AbstractSwitch):
     stop_at_section: bool = eqx.field(static=True, default=False)
     stop_at_stick: bool = eqx.field(static=True, default=False)
     grazing: bool = eqx.field(static=True, default=True)
+    stats: bool = eqx.field(static=True, default=True)
 
     def propose(self, osc, st, t_target, dt):
         return _exact_propose(
@@ -332,5 +334,12 @@ class ExactSwitch(AbstractSwitch):
 
     def accept(self, osc, st, pr, t_target):
         return _exact_accept(
-            osc, st, pr, t_target, self.stop_at_section, self.stop_at_stick, self.grazing
+            osc,
+            st,
+            pr,
+            t_target,
+            self.stop_at_section,
+            self.stop_at_stick,
+            self.grazing,
+            self.stats,
         )

@@ -42,7 +42,7 @@ def _smooth_accept(osc, st: LaneState, pr: _Proposal, t_target, eps):
     """Apply the smoothed step `pr = _smooth_propose(...)` (carried through the solver loop for
     the same reason as the exact switch's proposal, see `_base`)."""
     dtype = st.xi.dtype
-    xi1, v1, a1, case, h = pr
+    xi1, v1, a1, case, h = pr[:5]
     upd = (case == _C_SLIP) | (case == _C_SLIP_END)
     end = case == _C_SLIP_END
     t_sum, c_sum = _clock_tick(st.t, st.t_c, h)
