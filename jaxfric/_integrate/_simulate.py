@@ -512,7 +512,9 @@ def simulate(
         max_event_iterations=int(max_event_iterations),
     )
     chunk = 65536 if chunk_size is None else int(chunk_size)
-    chunk = min(chunk, n)
+    # a batch smaller than a chunk is padded to a power of two (>= 8 lanes), so that calls
+    # with nearby batch sizes share one compilation
+    chunk = min(chunk, max(8, 1 << max(n - 1, 0).bit_length()))
     chunk = -(-chunk // n_dev) * n_dev  # multiple of the device count
     t0a = jnp.asarray(t0f, dtype)
     t1a = jnp.asarray(t1f, dtype)
