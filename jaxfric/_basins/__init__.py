@@ -1,9 +1,9 @@
-"""Basins of attraction (DESIGN.md "Basins"): exact labels, fractions, sweeps, checkpoints.
+"""Basins of attraction: exact labels, fractions, sweeps, checkpoints.
 
-Files: `_codes` (label constants), `_kernel` (SoA lane step with the exact switch),
-`_classify` (work-queue labelling loops: brute force and the fast section path),
+Files: `_codes` (label constants), `_classify` (work-queue labelling loops on the integrator
+core: brute force and the fast section path),
 `_attractors` (return map, cycles, stick-exit orbit, interval table), `_runner` (`basins`:
-grids, samples, chunks, shards, checkpoints, processes), `_io` (save/load), `_sweep`.
+grids, samples, chunks, shards, checkpoints, processes), `_io` (save/load), `_checkpoint` (zarr store), `_sweep`.
 """
 
 from ._attractors import (
