@@ -1,0 +1,210 @@
+"""Shared by the averaging modules: input checks, parameters by name, batched oscillators and
+the bounded-memory evaluation of many parameter points.
+
+An oscillator is *batched* when `D`, `V0` or a scalar friction-law field is an array: its
+batch shape is the broadcast of those shapes (a [`jaxfric.Tabulated`][] law's `w` and `mu` are
+one curve, never a batch). Every analysis of this package evaluates a batch point by point,
+with the same per-point function `jax.vmap` would apply, but over fixed-size chunks in a host
+loop: the chunk size depends on the cost of one point, never on the number of points, so the
+memory of a call is bounded, and one compiled chunk kernel serves every grid size.
+"""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._friction import _float_array, Cubic, ExponentialDecay, RationalDecay, Tabulated
+from .._oscillator import BeltOscillator
+
+
+METHODS = ("quadrature", "sliding", "closed", "series")
+
+
+# ----------------------------------------------------------------------------- checks
+def check_osc(osc, name="osc"):
+    if not isinstance(osc, BeltOscillator):
+        raise TypeError(f"{name} must be a jaxfric.BeltOscillator, got {type(osc).__name__}")
+
+
+def check_method(method, osc, n_terms):
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    law = osc.law
+    if method == "closed" and not isinstance(law, (ExponentialDecay, RationalDecay, Cubic)):
+        raise ValueError(
+            f"method='closed': a closed form exists for ExponentialDecay, RationalDecay and "
+            f"Cubic laws only, not {type(law).__name__}; use method='quadrature'"
+        )
+    if method == "series":
+        if not isinstance(law, ExponentialDecay):
+            raise ValueError(
+                f"method='series' (eq. 18) is for ExponentialDecay laws only, not "
+                f"{type(law).__name__}"
+            )
+        if n_terms is None or int(n_terms) < 1:
+            raise ValueError(f"method='series' needs n_terms >= 1, got {n_terms!r}")
+
+
+def check_nodes(n_nodes):
+    if int(n_nodes) != n_nodes or n_nodes < 8:
+        raise ValueError(f"n_nodes must be an integer >= 8, got {n_nodes!r}")
+
+
+def check_values(values, name):
+    v = jnp.asarray(values)
+    if v.ndim != 1 or v.shape[0] < 1:
+        raise ValueError(f"{name} must be a non-empty 1-D array of values, got shape {v.shape}")
+    return _float_array(v)
+
+
+def check_scalar(x, name, function):
+    """Raise a clear error for a batch where `function` takes one value only."""
+    if np.ndim(x) != 0:
+        raise ValueError(
+            f"{function}: {name} must be a scalar, got shape {np.shape(x)}; call it once per "
+            "value (or use jax.vmap)"
+        )
+
+
+def dtype_of(osc):
+    return jnp.result_type(osc.D, osc.V0, *jax.tree.leaves(osc.law))
+
+
+# ----------------------------------------------------------------------------- batches
+
+
+# Elements of the widest intermediate array of one chunk (8 MiB of float64): a chunk holds
+# `_BUDGET // cost` points, rounded down to a power of two.
+_BUDGET = 1 << 20
+_MAX_CHUNK = 1 << 14
+
+
+def _is_curve(x):
+    return isinstance(x, Tabulated)
+
+
+def batch_shape(osc: BeltOscillator) -> tuple[int, ...]:
+    """The broadcast shape of the oscillator's parameter fields (`()` for a single oscillator)."""
+    shapes = []
+    for leaf in jax.tree.leaves(osc, is_leaf=_is_curve):
+        if not _is_curve(leaf):
+            shapes.append(np.shape(leaf))
+    try:
+        return tuple(np.broadcast_shapes(*shapes))
+    except ValueError:
+        raise ValueError(
+            "the oscillator's parameter fields (D, V0 and the law's fields) must broadcast to "
+            f"one batch shape, got shapes {sorted(set(shapes))}"
+        ) from None
+
+
+def is_batched(osc: BeltOscillator) -> bool:
+    return batch_shape(osc) != ()
+
+
+def flatten(osc: BeltOscillator, shape: tuple[int, ...]) -> BeltOscillator:
+    """`osc` with every parameter broadcast to `shape` and flattened to one leading axis.
+
+    A tabulated curve is repeated along that axis, so every leaf can be mapped over axis 0.
+    Built leaf by leaf (no constructor checks: they do not apply to a batch).
+    """
+    n = math.prod(shape)
+
+    def one(leaf):
+        if _is_curve(leaf):
+            return jax.tree.map(lambda c: jnp.broadcast_to(c, (n, *jnp.shape(c))), leaf)
+        return jnp.reshape(jnp.broadcast_to(leaf, shape), (n,))
+
+    return jax.tree.map(one, osc, is_leaf=_is_curve)
+
+
+def chunk_size(n: int, cost: int) -> int:
+    """Points per chunk for `n` points of `cost` elements each: a power of two, at most
+    `_BUDGET // cost` and no larger than `n` needs."""
+    cap = max(1, min(_MAX_CHUNK, _BUDGET // max(int(cost), 1)))
+    cap = 1 << (cap.bit_length() - 1)
+    need = 1 << max(int(n) - 1, 0).bit_length()
+    return max(1, min(cap, need))
+
+
+@eqx.filter_jit
+def _chunk_kernel(fn, statics, shared, batched):
+    return jax.vmap(lambda b: fn(b, shared, *statics))(batched)
+
+
+def map_points(fn, batched, shared=None, statics=(), *, cost=1):
+    """`jax.vmap(lambda b: fn(b, shared, *statics))(batched)`, evaluated in fixed-size chunks.
+
+    `batched` is a pytree whose leaves share a leading axis of `n` points; `fn` must be a
+    module-level function (so the jitted chunk kernel is reused across calls) and `statics`
+    hashable. The last chunk is padded by repeating the last point. Returns the outputs with
+    leading axis `n`.
+    """
+    leaves = jax.tree.leaves(batched)
+    n = int(leaves[0].shape[0])
+    size = chunk_size(n, cost)
+    n_chunks = -(-n // size)
+    pad = n_chunks * size - n
+    if pad:
+        batched = jax.tree.map(
+            lambda x: jnp.concatenate([x, jnp.broadcast_to(x[-1:], (pad, *x.shape[1:]))]),
+            batched,
+        )
+    outs = [
+        _chunk_kernel(
+            fn, statics, shared, jax.tree.map(lambda x: x[i * size : (i + 1) * size], batched)
+        )
+        for i in range(n_chunks)
+    ]
+    if n_chunks == 1:
+        out = outs[0]
+    else:
+        out = jax.tree.map(lambda *xs: jnp.concatenate(xs), *outs)
+    return jax.tree.map(lambda x: x[:n], out) if pad else out
+
+
+def unflatten(tree, shape: tuple[int, ...]):
+    """Reshape the leading axis of every leaf of `tree` back to `shape`."""
+    return jax.tree.map(lambda x: jnp.reshape(x, (*shape, *x.shape[1:])), tree)
+
+
+# ----------------------------------------------------------------------------- parameters by name
+def replace(osc: BeltOscillator, name: str, value) -> BeltOscillator:
+    """`osc` with one parameter replaced (scales dropped); works under tracing and for batches."""
+    if name in ("D", "V0"):
+        return eqx.tree_at(
+            lambda o: (o.D, o.V0, o.scales),
+            osc,
+            (
+                _float_array(value) if name == "D" else osc.D,
+                _float_array(value) if name == "V0" else osc.V0,
+                None,
+            ),
+            is_leaf=lambda x: x is None,
+        )
+    return eqx.tree_at(
+        lambda o: (getattr(o.law, name), o.scales),
+        osc,
+        (_float_array(value), None),
+        is_leaf=lambda x: x is None,
+    )
+
+
+def parameter_names(osc: BeltOscillator) -> tuple[str, ...]:
+    return ("D", "V0", *osc.law.parameter_names)
+
+
+def check_name(osc, name, *, scalar=True):
+    names = parameter_names(osc)
+    if name not in names:
+        raise ValueError(f"unknown parameter {name!r}; allowed are {list(names)}")
+    if scalar and isinstance(osc.law, Tabulated) and name in osc.law.parameter_names:
+        raise ValueError(
+            f"parameter {name!r} of a Tabulated law is a whole curve, not a scalar; vary 'D' "
+            "or 'V0' instead"
+        )

@@ -1,0 +1,434 @@
+r"""Stationary amplitudes of the averaged system: the steady state $A = 0$ and the limit cycles
+$A_2 > 0$ with $g(A_2) = 0$ (eqs. 20-26, 36-46), their stability and validity, and the result
+of [`jaxfric.averaging`][].
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+from jaxtyping import Array, ArrayLike
+
+from .._checks import check_positive, is_concrete
+from .._oscillator import BeltOscillator
+from ._amplitude import _rate_scalar, rate, rate_slope
+from ._common import (
+    batch_shape,
+    check_method,
+    check_nodes,
+    check_osc,
+    dtype_of,
+    flatten,
+    map_points,
+    unflatten,
+)
+from ._hopf import hopf_type as _hopf_type, taylor_coefficients
+
+
+def _stick_slip_radius(osc: BeltOscillator) -> Array:
+    ze = osc.mu_static - 2 * osc.D * osc.V0 - osc.steady_state()
+    return jnp.sqrt(ze**2 + osc.V0**2)
+
+
+def stick_slip_radius(osc: BeltOscillator) -> Array:
+    r"""Harmonic estimate of the size of the stick-slip cycle about the steady state,
+    $R = \sqrt{z_e^2 + V_0^2}$ with $z_e = \mu(0) - 2DV_0 - \mu(V_0)$ the stick-exit point
+    (THEORY.md section 7) in shifted coordinates.
+
+    This is the border B2 of Fig. 15 as jaxfric reads it (the paper gives no formula): a circle
+    $A_2 \ge R$ lies outside the stick-slip cycle. It is a first-order (harmonic) estimate; the
+    true stick-slip orbit comes from `jaxfric.stick_slip_cycle`. Elementwise for a batched
+    oscillator (an array of the batch shape).
+    """
+    check_osc(osc)
+    return jnp.broadcast_to(_stick_slip_radius(osc), batch_shape(osc))
+
+
+VALID = 0
+"""Cycle validity code: $A < V_0$ (cond. 3 / eq. 44 holds, the cycle stays in sliding)."""
+TOUCHES_STICK = 1
+"""Cycle validity code: $V_0 \\le A < R$: between B1 and B2 (Fig. 15); $A$ is no cycle but
+still separates regions of different growth in sliding."""
+OUTSIDE_STICK_SLIP = 2
+"""Cycle validity code: $A \\ge R$, beyond B2 (outside the stick-slip cycle, case x of Fig. 15)."""
+
+_VALIDITY_NAMES = {VALID: "valid", TOUCHES_STICK: "touches stick", OUTSIDE_STICK_SLIP: "outside"}
+
+
+def _validity_code(A, V0, R):
+    return jnp.where(A < V0, VALID, jnp.where(A < R, TOUCHES_STICK, OUTSIDE_STICK_SLIP))
+
+
+def _solve_amplitudes(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max):
+    """Positive roots of g(A)/A in [lo, hi]: sign-change scan, bisection, Newton polish."""
+    dtype = dtype_of(osc)
+    lo = jnp.asarray(lo, dtype)
+    hi = jnp.asarray(hi, dtype)
+    h = lambda a: _rate_scalar(osc, a, method, n_nodes, n_terms) / a
+    grid = lo + (hi - lo) * jnp.linspace(0.0, 1.0, n_scan, dtype=dtype)
+    hv = jax.vmap(h)(grid)
+    s = jnp.sign(hv)
+    change = (s[:-1] * s[1:] < 0) | ((s[1:] == 0) & (s[:-1] != 0))
+    count = jnp.sum(change)
+    (idx,) = jnp.nonzero(change, size=n_max, fill_value=0)
+    found = jnp.arange(n_max) < count
+    a0, b0 = grid[idx], grid[idx + 1]
+    fa = hv[idx]
+
+    def bisect(_, carry):
+        a, b, fa = carry
+        m = (a + b) / 2
+        fm = jax.vmap(h)(m)
+        left = jnp.sign(fm) == jnp.sign(fa)
+        return jnp.where(left, m, a), jnp.where(left, b, m), jnp.where(left, fm, fa)
+
+    a, b, _ = jax.lax.fori_loop(0, 12, bisect, (a0, b0, fa))
+
+    def polish(a, b):
+        sol = optx.root_find(
+            lambda y, _: h(y),
+            optx.Newton(rtol=1e-13, atol=1e-15),
+            (a + b) / 2,
+            options=dict(lower=a, upper=b),
+            max_steps=64,
+            throw=False,
+        )
+        ok = sol.result == optx.RESULTS.successful
+        return jnp.where(ok, sol.value, (a + b) / 2)
+
+    roots = jax.vmap(polish)(a, b)
+    roots = jnp.where(found, roots, jnp.nan)
+    slopes = jax.vmap(jax.grad(lambda a: _rate_scalar(osc, a, method, n_nodes, n_terms)))(
+        jnp.where(found, roots, hi)
+    )
+    slopes = jnp.where(found, slopes, jnp.nan)
+    return roots, slopes, found, count
+
+
+
+class AveragedCycle(eqx.Module):
+    r"""A limit cycle of the averaged system: a positive root $A_2$ of $g$ (eqs. 21, 36).
+
+    **Fields:**
+
+    - `amplitude`: $A_2$ (the cycle $z \approx A_2\sin\tau$, so $A_2$ is both the displacement and
+      the velocity amplitude in first order).
+    - `slope`: $g'(A_2)$ (eqs. 24-26, 41).
+    - `stable`: `slope < 0`.
+    - `valid`: $A_2 < V_0$ (cond. 3, eqs. 23, 44): the cycle never reaches the stick line.
+    - `validity_code`: [`jaxfric.VALID`][] (0), [`jaxfric.TOUCHES_STICK`][] (1, between the
+      borders B1 and B2 of Fig. 15) or [`jaxfric.OUTSIDE_STICK_SLIP`][] (2, beyond B2).
+    """
+
+    amplitude: Array
+    slope: Array
+    stable: Array
+    valid: Array
+    validity_code: Array
+
+    @property
+    def validity(self) -> str:
+        """`"valid"`, `"touches stick"` or `"outside"` (see `validity_code`)."""
+        return _VALIDITY_NAMES[int(np.asarray(self.validity_code))]
+
+
+class Averaging(eqx.Module):
+    r"""The result of [`jaxfric.averaging`][]: the averaged amplitude equation and what follows.
+
+    **Fields:**
+
+    - `oscillator`: the [`jaxfric.BeltOscillator`][] analysed.
+    - `method`, `n_nodes`, `n_terms`: how $g$ is evaluated (see [`jaxfric.amplitude_rate`][]).
+    - `amplitude_range`: `(lo, hi)` searched for cycles.
+    - `slope_at_zero`: $g'(0) = -(2D + \mu'(V_0))/2 = -K_1/2$ (eqs. 27, 41); negative: the steady
+      state is stable.
+    - `cubic_coefficient`: $g_3$ in $g = g_1 A + g_3 A^3 + g_5 A^5 + \dots$:
+      $g_3 = -\mu'''(V_0)/16 = -3K_3/8$.
+    - `fifth_coefficient`: $g_5 = -\mu^{(5)}(V_0)/384$ (decides a degenerate Hopf point).
+    - `hopf_type`: `"subcritical"` ($g_3 > 0$: an unstable cycle around the stable steady state
+      on the stable side, as for the exponential law), `"supercritical"` ($g_3 < 0$: a stable
+      cycle born on the unstable side), or `"degenerate"` ($g_3 = 0$).
+    - `cycles`: tuple of [`jaxfric.AveragedCycle`][], by increasing amplitude.
+    - `amplitudes`, `slopes`, `found`: the same as fixed-size arrays (NaN-padded; length
+      `max_cycles`), usable under `jit`/`vmap`.
+
+    For a batched oscillator every array field has the batch shape in front, and `hopf_type`
+    and `cycles` are nested tuples of that shape (`av.cycles[i]` are the cycles of oscillator
+    `i`).
+    - `n_found`: number of sign changes of $g(A)/A$ in the range (may exceed `max_cycles`).
+    - `stick_slip_radius`: the border B2 estimate, [`jaxfric.stick_slip_radius`][].
+    """
+
+    oscillator: BeltOscillator
+    method: str = eqx.field(static=True)
+    n_nodes: int = eqx.field(static=True)
+    n_terms: int | None = eqx.field(static=True)
+    amplitude_range: Array
+    slope_at_zero: Array
+    cubic_coefficient: Array
+    fifth_coefficient: Array
+    hopf_type: str = eqx.field(static=True)
+    cycles: tuple
+    amplitudes: Array
+    slopes: Array
+    found: Array
+    n_found: Array
+    stick_slip_radius: Array
+
+    def rate(self, A: ArrayLike) -> Array:
+        """$A' = g(A)$, elementwise (see [`jaxfric.amplitude_rate`][])."""
+        return rate(self.oscillator, A, self.method, self.n_nodes, self.n_terms)
+
+    def rate_slope(self, A: ArrayLike) -> Array:
+        """$dg/dA$, elementwise (by autodiff of the quadrature or closed form)."""
+        return rate_slope(self.oscillator, A, self.method, self.n_nodes, self.n_terms)
+
+    @property
+    def steady_state_stable(self) -> Array:
+        """`g'(0) < 0` (the fixed point A = 0 of the amplitude equation is stable)."""
+        return self.slope_at_zero < 0
+
+    def summary(self) -> dict:
+        """A JSON-friendly dict of the results (Python floats, bools and strings); for one
+        oscillator only."""
+        if np.ndim(self.slope_at_zero) != 0:
+            raise ValueError(
+                "summary: this is the averaging of a batch of oscillators (batch shape "
+                f"{np.shape(self.slope_at_zero)}); summarise one oscillator at a time"
+            )
+        return {
+            "method": self.method,
+            "slope_at_zero": float(self.slope_at_zero),
+            "cubic_coefficient": float(self.cubic_coefficient),
+            "hopf_type": self.hopf_type,
+            "steady_state_stable": bool(self.steady_state_stable),
+            "amplitude_range": [float(x) for x in np.asarray(self.amplitude_range)],
+            "stick_slip_radius": float(self.stick_slip_radius),
+            "cycles": [
+                {
+                    "amplitude": float(c.amplitude),
+                    "slope": float(c.slope),
+                    "stable": bool(c.stable),
+                    "valid": bool(c.valid),
+                    "validity": c.validity,
+                }
+                for c in self.cycles
+            ],
+        }
+
+
+
+def averaging(
+    osc: BeltOscillator,
+    *,
+    amplitude_range: tuple[float, float] | None = None,
+    method: str = "quadrature",
+    n_nodes: int = 64,
+    n_terms: int | None = None,
+    n_scan: int = 400,
+    max_cycles: int = 8,
+    find_cycles: bool = True,
+) -> Averaging:
+    r"""First-order averaging analysis of steady sliding (sections 3-4 of the paper, any law).
+
+    Stationary amplitudes of $A' = g(A)$: $A_1 = 0$ always (eq. 20); the cycles $A_2 > 0$ are
+    the roots of $g(A)/A$ in `amplitude_range`, found by a vectorised sign-change scan on
+    `n_scan` points, bisection and a Newton polish (optimistix). A double root that touches
+    zero without a sign change (a fold of cycles exactly at this parameter) is not reported.
+    Stability from $g'(A_2)$; validity from $A_2 < V_0$ (cond. 3); Hopf type from $g_3$.
+
+    **Arguments:**
+
+    - `osc`: the [`jaxfric.BeltOscillator`][]; with batched fields (arrays for `D`, `V0` or law
+      fields) every oscillator of the batch is analysed, in chunks of bounded memory.
+    - `amplitude_range`: `(lo, hi)`, default `(1e-6 V0, 2 V0)` (per oscillator); `0 < lo < hi`.
+    - `method`, `n_nodes`, `n_terms`: see [`jaxfric.amplitude_rate`][].
+    - `n_scan`: grid points of the scan; `max_cycles`: size of the fixed-size arrays.
+    - `find_cycles`: `False` skips the cycle search (only $g'(0)$, $g_3$, Hopf type; cheap).
+
+    **Returns:** an [`jaxfric.Averaging`][]. It holds Python-level results (the Hopf type, the
+    list of cycles), so `averaging` needs concrete values: it cannot run under `jax.jit` or
+    `jax.vmap`; batch the oscillator instead.
+
+    !!! example
+
+        ```python
+        av = jf.averaging(jf.BeltOscillator.paper_example(D=0.04))
+        av.hopf_type                 # "subcritical"
+        av.cycles[0].amplitude       # unstable cycle, valid (< V0)
+        ```
+    """
+    check_osc(osc)
+    check_method(method, osc, n_terms)
+    check_nodes(n_nodes)
+    if not all(is_concrete(x) for x in jax.tree.leaves(osc)):
+        raise ValueError(
+            "averaging needs concrete parameter values (it returns Python-level results and "
+            "cannot run under jax.jit / jax.vmap / jax.grad); pass a batched oscillator for "
+            "many values, or use jaxfric.amplitude_rate / cycle_amplitude / hopf_border, which "
+            "trace"
+        )
+    if int(n_scan) < 3:
+        raise ValueError(f"n_scan must be >= 3, got {n_scan}")
+    if int(max_cycles) < 1:
+        raise ValueError(f"max_cycles must be >= 1, got {max_cycles}")
+    dtype = dtype_of(osc)
+    shape = batch_shape(osc)
+    relative = amplitude_range is None and shape != ()
+    if amplitude_range is None:
+        if shape == ():
+            V0 = float(np.asarray(osc.V0))
+            amplitude_range = (1e-6 * V0, 2.0 * V0)
+        else:
+            amplitude_range = (1e-6, 2.0)
+    lo, hi = (float(x) for x in amplitude_range)
+    if not (0 < lo < hi and np.isfinite(hi)):
+        raise ValueError(
+            f"amplitude_range must satisfy 0 < lo < hi < inf, got {tuple(amplitude_range)}"
+        )
+    bounds = (jnp.asarray(lo, dtype), jnp.asarray(hi, dtype))
+    statics = (
+        relative,
+        method,
+        int(n_nodes),
+        n_terms,
+        int(n_scan),
+        int(max_cycles),
+        bool(find_cycles),
+    )
+    if shape == ():
+        core = _averaging_single(osc, bounds, *statics)
+    else:
+        cost = int(n_scan) * int(n_nodes) * 3 if find_cycles else 8
+        flat = map_points(_averaging_point, flatten(osc, shape), bounds, statics, cost=cost)
+        core = unflatten(flat, shape)
+    roots, slopes, found, count, g1, g3, g5, R, d1, d3, muV, V0s = core
+    a_range = jnp.stack(bounds)
+    if relative:
+        a_range = a_range * V0s[..., None]
+    found_np = np.asarray(found)
+    scale = (np.abs(np.asarray(d3)) + np.abs(np.asarray(d1)) + np.abs(np.asarray(muV))) / 16
+    g3_np = np.asarray(g3)
+
+    def one(idx):
+        cycles = []
+        for i in range(found_np.shape[-1]):
+            if bool(found_np[idx + (i,)]):
+                A = roots[idx + (i,)]
+                cycles.append(
+                    AveragedCycle(
+                        amplitude=A,
+                        slope=slopes[idx + (i,)],
+                        stable=slopes[idx + (i,)] < 0,
+                        valid=A < V0s[idx],
+                        validity_code=_validity_code(A, V0s[idx], R[idx]),
+                    )
+                )
+        return tuple(cycles), _hopf_type(g3_np[idx], scale[idx])
+
+    if shape == ():
+        cycles, kind = one(())
+    else:
+        cycles = _nested(shape, lambda idx: one(idx)[0])
+        kind = _nested(shape, lambda idx: one(idx)[1])
+    return Averaging(
+        oscillator=osc,
+        method=method,
+        n_nodes=int(n_nodes),
+        n_terms=n_terms,
+        amplitude_range=a_range,
+        slope_at_zero=g1,
+        cubic_coefficient=g3,
+        fifth_coefficient=g5,
+        hopf_type=kind,
+        cycles=cycles,
+        amplitudes=roots,
+        slopes=slopes,
+        found=found,
+        n_found=count,
+        stick_slip_radius=R,
+    )
+
+
+def _nested(shape, f, prefix=()):
+    """Nested tuples of `f(index)` over `shape`."""
+    if len(prefix) == len(shape):
+        return f(prefix)
+    return tuple(_nested(shape, f, prefix + (i,)) for i in range(shape[len(prefix)]))
+
+
+def _averaging_point(osc, bounds, relative, method, n_nodes, n_terms, n_scan, n_max, find):
+    """Everything `averaging` computes for one oscillator (traceable)."""
+    lo, hi = bounds
+    if relative:
+        lo, hi = lo * osc.V0, hi * osc.V0
+    if find:
+        roots, slopes, found, count = _solve_amplitudes(
+            osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max
+        )
+    else:
+        empty = jnp.zeros((0,), dtype_of(osc))
+        roots, slopes, found, count = empty, empty, jnp.zeros((0,), bool), jnp.zeros((), int)
+    g1, g3, g5, d1, d3, muV = taylor_coefficients(osc)
+    R = _stick_slip_radius(osc)
+    return roots, slopes, found, count, g1, g3, g5, R, d1, d3, muV, osc.V0
+
+
+_averaging_single = eqx.filter_jit(_averaging_point)
+
+
+# ----------------------------------------------------------------------------- cycle amplitude
+def cycle_amplitude(
+    osc: BeltOscillator,
+    guess: ArrayLike,
+    *,
+    method: str = "quadrature",
+    n_nodes: int = 64,
+    n_terms: int | None = None,
+) -> Array:
+    r"""The cycle amplitude $A_2 > 0$ with $g(A_2) = 0$ nearest `guess`, by Newton's method on
+    $g(A)/A$ (optimistix).
+
+    Differentiable in every parameter of `osc`: `optimistix.root_find` differentiates by the
+    implicit function theorem, $dA_2/dp = -(\partial g/\partial p)/(\partial g/\partial A)$, so
+    `jax.grad` of this function is exact (not a derivative of the iterations). Elementwise for
+    a batched oscillator (`guess` broadcast against the batch).
+
+    **Returns:** $A_2$ (NaN if Newton did not converge), of the batch shape.
+    """
+    check_osc(osc)
+    check_method(method, osc, n_terms)
+    check_nodes(n_nodes)
+    check_positive(guess, "guess (amplitude)")
+    guess = jnp.asarray(guess, dtype_of(osc))
+    shape = tuple(np.broadcast_shapes(batch_shape(osc), guess.shape))
+    if shape == ():
+        return _cycle_amplitude(osc, guess, method, int(n_nodes), n_terms)
+    batch = (flatten(osc, shape), jnp.broadcast_to(guess, shape).reshape(-1))
+    out = map_points(
+        _cycle_point, batch, None, (method, int(n_nodes), n_terms), cost=3 * int(n_nodes)
+    )
+    return unflatten(out, shape)
+
+
+def _cycle_point(batch, _, method, n_nodes, n_terms):
+    osc, guess = batch
+    return _cycle_amplitude(osc, guess, method, n_nodes, n_terms)
+
+
+@eqx.filter_jit
+def _cycle_amplitude(osc, guess, method, n_nodes, n_terms):
+    fn = lambda A, o: _rate_scalar(o, A, method, n_nodes, n_terms) / A
+    sol = optx.root_find(
+        fn,
+        optx.Newton(rtol=1e-13, atol=1e-15),
+        jnp.asarray(guess, dtype_of(osc)),
+        args=osc,
+        max_steps=64,
+        throw=False,
+    )
+    ok = sol.result == optx.RESULTS.successful
+    return jnp.where(ok, sol.value, jnp.nan)

@@ -1,0 +1,443 @@
+r"""Parameter maps of the averaging results as data: the averaged bifurcation diagram
+(Figs. 10, 14), the two-parameter stability map (Fig. 9), the $K_1$-$K_3$ quadrant map
+(Figs. 12, 15) and the section of friction-parameter space (Figs. 16-17). The figures are in
+`jaxfric.plot`.
+
+The maps of an oscillator evaluate every grid point with the same per-point function, in
+chunks of bounded size (see `_common.map_points`); the quadrant and friction-plane maps are
+closed forms.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike
+
+from .._checks import check_positive
+from .._friction import _float_array
+from .._oscillator import BeltOscillator
+from ._common import (
+    _is_curve,
+    batch_shape,
+    check_method,
+    check_name,
+    check_nodes,
+    check_osc,
+    check_scalar,
+    check_values,
+    dtype_of,
+    flatten,
+    map_points,
+    replace,
+    unflatten,
+)
+from ._cubic import friction_planes, FrictionPlanes, K_from_k
+from ._cycles import _solve_amplitudes, _stick_slip_radius, _validity_code
+from ._hopf import extended_damping as _K1
+
+
+UNSTABLE_NODE = -2
+UNSTABLE_FOCUS = -1
+CENTER = 0
+STABLE_FOCUS = 1
+STABLE_NODE = 2
+_KIND_NAMES = {
+    UNSTABLE_NODE: "unstable node",
+    UNSTABLE_FOCUS: "unstable focus",
+    CENTER: "center",
+    STABLE_FOCUS: "stable focus",
+    STABLE_NODE: "stable node",
+}
+
+
+def _kind_code(K1):
+    return jnp.where(
+        K1 > 0,
+        jnp.where(K1 >= 2, STABLE_NODE, STABLE_FOCUS),
+        jnp.where(K1 < 0, jnp.where(K1 <= -2, UNSTABLE_NODE, UNSTABLE_FOCUS), CENTER),
+    )
+
+
+
+
+def _map_point(osc, bounds, method, n_nodes, n_terms, n_scan, n_max):
+    """The cycles and the steady-state type of one oscillator (traceable)."""
+    lo_rel, hi_rel = bounds
+    roots, slopes, found, _ = _solve_amplitudes(
+        osc, lo_rel * osc.V0, hi_rel * osc.V0, method, n_nodes, n_terms, n_scan, n_max
+    )
+    return roots, slopes, found, _K1(osc), osc.V0, _stick_slip_radius(osc)
+
+
+def _on_grid(osc, updates, grid_shape, lo_rel, hi_rel, method, n_nodes, n_terms, n_scan, n_max):
+    """`_map_point` at every point of `grid_shape` (after the batch shape of `osc`), with the
+    parameters of `updates` (name -> array of `grid_shape`) set per point; in chunks."""
+    batch = batch_shape(osc)
+    k = len(grid_shape)
+    # every parameter gets the grid axes after its batch axes, then one flat axis of points
+    expanded = jax.tree.map(
+        lambda x: x
+        if _is_curve(x)
+        else jnp.broadcast_to(x, batch).reshape(batch + (1,) * k),
+        osc,
+        is_leaf=_is_curve,
+    )
+    shape = batch + tuple(grid_shape)
+    flat = flatten(expanded, shape)
+    for name, values in updates.items():
+        flat = replace(flat, name, jnp.broadcast_to(values, shape).reshape(-1))
+    dtype = dtype_of(osc)
+    bounds = (jnp.asarray(lo_rel, dtype), jnp.asarray(hi_rel, dtype))
+    cost = int(n_scan) * (3 * int(n_nodes) if method in ("quadrature", "sliding") else 1)
+    statics = (method, int(n_nodes), n_terms, int(n_scan), int(n_max))
+    out = map_points(_map_point, flat, bounds, statics, cost=cost)
+    return unflatten(out, shape)
+
+
+class BifurcationDiagram(eqx.Module):
+    r"""Averaged bifurcation diagram: stationary amplitudes against one parameter (Fig. 14),
+    with the phase-portrait types along the way (Fig. 10).
+
+    **Fields:**
+
+    - `parameter`: the parameter's name; `values`: its values, shape `(n,)`.
+    - `amplitudes`: cycle amplitudes, shape `(n, max_cycles)`, NaN-padded, increasing per row.
+    - `stable`, `valid`, `validity_code`: per cycle, same shape (see [`jaxfric.AveragedCycle`][]).
+    - `extended_damping`: $K_1 = 2D + \mu'(V_0) = -2 g'(0)$, shape `(n,)`; the steady state
+      ($A = 0$) is stable where it is positive.
+    - `portrait_code`: linearisation type, shape `(n,)`: [`jaxfric.STABLE_NODE`][] (2,
+      $K_1 \ge 2$, cond. 1), `STABLE_FOCUS` (1), `CENTER` (0), `UNSTABLE_FOCUS` (-1),
+      `UNSTABLE_NODE` (-2, $K_1 \le -2$, cond. 4).
+    - `V0`, `stick_slip_radius`: per value, shape `(n,)` (the validity limits B1, B2).
+    """
+
+    parameter: str = eqx.field(static=True)
+    values: Array
+    amplitudes: Array
+    stable: Array
+    valid: Array
+    validity_code: Array
+    extended_damping: Array
+    portrait_code: Array
+    V0: Array
+    stick_slip_radius: Array
+
+    @property
+    def steady_state_stable(self) -> Array:
+        """`K1 > 0` per value."""
+        return self.extended_damping > 0
+
+    def portrait_labels(self) -> list[str]:
+        """A phase-portrait description per value (Fig. 10), e.g.
+        `"stable focus + unstable cycle"`; invalid cycles (A >= V0) are marked `(invalid)`."""
+        out = []
+        codes = np.asarray(self.portrait_code)
+        amps, st, va = (np.asarray(x) for x in (self.amplitudes, self.stable, self.valid))
+        for i in range(codes.shape[0]):
+            s = _KIND_NAMES[int(codes[i])]
+            for j in range(amps.shape[1]):
+                if np.isfinite(amps[i, j]):
+                    s += f" + {'stable' if st[i, j] else 'unstable'} cycle"
+                    if not va[i, j]:
+                        s += " (invalid)"
+            out.append(s)
+        return out
+
+
+
+def bifurcation_diagram(
+    osc: BeltOscillator,
+    name: str,
+    values: ArrayLike,
+    *,
+    amplitude_range: tuple[float, float] = (1e-6, 2.0),
+    method: str = "quadrature",
+    n_nodes: int = 64,
+    n_terms: int | None = None,
+    n_scan: int = 400,
+    max_cycles: int = 4,
+) -> BifurcationDiagram:
+    r"""Averaged bifurcation diagram (Fig. 14) and phase-portrait section (Fig. 10): for each
+    value of parameter `name`, the cycles of the amplitude equation with stability and
+    validity, and the type of the steady state.
+
+    **Arguments:**
+
+    - `osc`: the [`jaxfric.BeltOscillator`][] (all other parameters stay fixed); batched fields
+      give one diagram per oscillator of the batch (the batch shape in front of every array).
+    - `name`: `"D"`, `"V0"` or a scalar law field; `values`: 1-D array.
+    - `amplitude_range`: `(lo, hi)` **relative to V0** (default `(1e-6, 2)`).
+    - `method`, `n_nodes`, `n_terms`, `n_scan`, `max_cycles`: see [`jaxfric.averaging`][].
+
+    **Returns:** a [`jaxfric.BifurcationDiagram`][].
+    """
+    check_osc(osc)
+    check_name(osc, name)
+    check_method(method, osc, n_terms)
+    check_nodes(n_nodes)
+    values = check_values(values, "values")
+    lo, hi = (float(x) for x in amplitude_range)
+    if not 0 < lo < hi:
+        raise ValueError(f"amplitude_range must satisfy 0 < lo < hi, got {amplitude_range}")
+    roots, slopes, found, K1, V0, R = _on_grid(
+        osc, {name: values}, values.shape, lo, hi, method, n_nodes, n_terms, n_scan, max_cycles
+    )
+    return BifurcationDiagram(
+        parameter=name,
+        values=values,
+        amplitudes=roots,
+        stable=found & (slopes < 0),
+        valid=found & (roots < V0[..., None]),
+        validity_code=jnp.where(found, _validity_code(roots, V0[..., None], R[..., None]), -1),
+        extended_damping=K1,
+        portrait_code=_kind_code(K1),
+        V0=V0,
+        stick_slip_radius=R,
+    )
+
+
+class StabilityMap(eqx.Module):
+    r"""A two-parameter map of the averaging results (Fig. 9 for `("D", "alpha")`).
+
+    Arrays have shape `(len(y), len(x))` (rows: `y`, as for `matplotlib.contour(x, y, Z)`),
+    after the batch shape of a batched oscillator.
+
+    **Fields:**
+
+    - `x_name`, `y_name`, `x`, `y`: the parameters and their values.
+    - `extended_damping`: $f = K_1 = 2D + \mu'(V_0)$; for the exponential law
+      $f(D, \alpha) = 2D - \gamma\alpha$ (Fig. 9). Cond. 2 is $f = 0$ (Hopf border), cond. 1 and
+      cond. 4 are $f = 2$ and $f = -2$ (node/focus changes).
+    - `cycle_amplitude`: smallest cycle amplitude $A_2$ (NaN where there is none).
+    - `cycle_stable`: its stability.
+    - `V0`: the belt speed per point; cond. 3 is $A_2 = V_0$ (`cycle_margin = 0`).
+    - `cycle_margin`: $V_0 - A_2$ (positive: the cycle is valid; NaN where there is none).
+    """
+
+    x_name: str = eqx.field(static=True)
+    y_name: str = eqx.field(static=True)
+    x: Array
+    y: Array
+    extended_damping: Array
+    cycle_amplitude: Array
+    cycle_stable: Array
+    V0: Array
+
+    @property
+    def cycle_margin(self) -> Array:
+        """$V_0 - A_2$ (cond. 3 where it vanishes)."""
+        return self.V0 - self.cycle_amplitude
+
+
+def stability_map(
+    osc: BeltOscillator,
+    x: tuple[str, ArrayLike],
+    y: tuple[str, ArrayLike],
+    *,
+    amplitude_range: tuple[float, float] = (1e-6, 2.0),
+    method: str = "quadrature",
+    n_nodes: int = 64,
+    n_scan: int = 200,
+) -> StabilityMap:
+    r"""Two-parameter map of $f = K_1$ and the cycle amplitude (Fig. 9), on the grid `x` by `y`.
+
+    **Arguments:**
+
+    - `osc`: the [`jaxfric.BeltOscillator`][] (other parameters fixed); batched fields give one
+      map per oscillator of the batch (the batch shape in front of every array).
+    - `x`, `y`: `(name, values)` pairs, e.g. `("D", jnp.linspace(0, 0.1, 101))` and
+      `("alpha", jnp.linspace(0.5, 8, 101))`.
+    - `amplitude_range`: cycle search range relative to `V0`; `method`, `n_nodes`, `n_scan` as
+      in [`jaxfric.averaging`][] (`method="closed"` is much faster for the exponential law).
+
+    **Returns:** a [`jaxfric.StabilityMap`][].
+    """
+    check_osc(osc)
+    (xn, xv), (yn, yv) = x, y
+    check_name(osc, xn)
+    check_name(osc, yn)
+    if xn == yn:
+        raise ValueError(f"x and y must be different parameters, got {xn!r} twice")
+    check_method(method, osc, None)
+    check_nodes(n_nodes)
+    xv = check_values(xv, "x values")
+    yv = check_values(yv, "y values")
+    lo, hi = (float(v) for v in amplitude_range)
+    if not 0 < lo < hi:
+        raise ValueError(f"amplitude_range must satisfy 0 < lo < hi, got {amplitude_range}")
+    X, Y = jnp.meshgrid(xv, yv)
+    roots, slopes, found, K1, V0, _ = _on_grid(
+        osc, {xn: X, yn: Y}, X.shape, lo, hi, method, n_nodes, None, n_scan, 1
+    )
+    return StabilityMap(
+        x_name=xn,
+        y_name=yn,
+        x=xv,
+        y=yv,
+        extended_damping=K1,
+        cycle_amplitude=roots[..., 0],
+        cycle_stable=found[..., 0] & (slopes[..., 0] < 0),
+        V0=V0,
+    )
+
+
+# quadrant codes (steady-state stability / cycle), Fig. 12
+S_X = 0
+S_U = 1
+U_S = 2
+U_X = 3
+QUADRANT_LABELS = {S_X: "S/x", S_U: "S/U", U_S: "U/S", U_X: "U/x"}
+"""Labels of the quadrant codes of Fig. 12: steady state (S stable, U unstable) / cycle
+(U unstable, S stable, x none)."""
+
+
+class QuadrantMap(eqx.Module):
+    r"""The $K_1$-$K_3$ plane of the cubic analysis (Figs. 12, 15).
+
+    Arrays have shape `(len(K3), len(K1))`.
+
+    **Fields:**
+
+    - `K1`, `K3`: the axes.
+    - `code`: [`jaxfric.S_X`][] (0, "S/x": $K_1 > 0, K_3 \ge 0$), `S_U` (1, "S/U": stable steady
+      state inside an unstable cycle, $K_1 > 0 > K_3$), `U_S` (2, "U/S": unstable steady state
+      inside a stable cycle, $K_1 < 0 < K_3$), `U_X` (3, "U/x"); see `QUADRANT_LABELS`.
+    - `amplitude`: $A_2 = \sqrt{-4K_1/(3K_3)}$ (eq. 36), NaN where $K_1K_3 \ge 0$.
+    - `validity_code`: per point, [`jaxfric.VALID`][] ($A_2 < V_0$, inside B1, eqs. 44-46),
+      `TOUCHES_STICK` (between B1 and B2), `OUTSIDE_STICK_SLIP` (beyond B2), -1 (no cycle).
+    - `V0`, `stick_slip_radius`: the limits used: B1 is $K_3 = -4K_1/(3V_0^2)$, B2 is
+      $K_3 = -4K_1/(3R^2)$.
+    """
+
+    K1: Array
+    K3: Array
+    code: Array
+    amplitude: Array
+    validity_code: Array
+    V0: Array
+    stick_slip_radius: Array
+
+    def border_B1(self, K1: ArrayLike) -> Array:
+        """$K_3$ on the border B1 (eqs. 45-46): $-4K_1/(3V_0^2)$."""
+        return -4 * jnp.asarray(K1) / (3 * self.V0**2)
+
+    def border_B2(self, K1: ArrayLike) -> Array:
+        """$K_3$ on the border B2: $-4K_1/(3R^2)$ (see [`jaxfric.stick_slip_radius`][])."""
+        return -4 * jnp.asarray(K1) / (3 * self.stick_slip_radius**2)
+
+
+def quadrant_map(
+    K1: ArrayLike,
+    K3: ArrayLike,
+    *,
+    V0: ArrayLike,
+    stick_slip_radius: ArrayLike | None = None,
+) -> QuadrantMap:
+    r"""Classify the $(K_1, K_3)$ plane (Figs. 12, 15) by eqs. (36)-(46).
+
+    **Arguments:**
+
+    - `K1`, `K3`: 1-D axes.
+    - `V0`: belt speed (border B1, $A_2 = V_0$).
+    - `stick_slip_radius`: border B2 radius $R$ (default: $R = \infty$, i.e. no B2); use
+      [`jaxfric.stick_slip_radius`][] of an oscillator.
+
+    **Returns:** a [`jaxfric.QuadrantMap`][].
+    """
+    K1 = check_values(K1, "K1")
+    K3 = check_values(K3, "K3")
+    check_scalar(V0, "V0", "quadrant_map")
+    if stick_slip_radius is not None:
+        check_scalar(stick_slip_radius, "stick_slip_radius", "quadrant_map")
+    check_positive(V0, "V0")
+    V0 = _float_array(V0)
+    R = jnp.asarray(jnp.inf if stick_slip_radius is None else stick_slip_radius, V0.dtype)
+    k1, k3 = jnp.meshgrid(K1, K3)
+    stable = k1 > 0
+    cycle = k1 * k3 < 0
+    code = jnp.where(stable, jnp.where(cycle, S_U, S_X), jnp.where(cycle, U_S, U_X))
+    ratio = jnp.where(cycle, -4 * k1 / (3 * jnp.where(cycle, k3, 1.0)), 1.0)
+    A2 = jnp.where(cycle, jnp.sqrt(ratio), jnp.nan)
+    vcode = jnp.where(cycle, _validity_code(A2, V0, R), -1)
+    return QuadrantMap(
+        K1=K1, K3=K3, code=code, amplitude=A2, validity_code=vcode, V0=V0, stick_slip_radius=R
+    )
+
+
+class FrictionPlaneMap(eqx.Module):
+    r"""A section of friction-parameter space at fixed $k_2$ (Fig. 17): signed distances from the
+    planes $S_1$ and $S_2$ (eqs. 48-49) and the quadrant codes.
+
+    Arrays have shape `(len(k3), len(k1))`.
+
+    **Fields:** `k1`, `k3` (axes), `k2` (fixed value), `D`, `V0`, `planes`
+    ([`jaxfric.FrictionPlanes`][]), `S1`, `S2` (signed distances), `code` (as
+    [`jaxfric.QuadrantMap`][]), `amplitude` ($A_2$ of eq. 36 or NaN), `validity_code`.
+    """
+
+    k1: Array
+    k3: Array
+    k2: Array
+    D: Array
+    V0: Array
+    planes: FrictionPlanes
+    S1: Array
+    S2: Array
+    code: Array
+    amplitude: Array
+    validity_code: Array
+
+
+def friction_plane_map(
+    k1: ArrayLike,
+    k3: ArrayLike,
+    *,
+    D: ArrayLike,
+    V0: ArrayLike,
+    k2: ArrayLike = 0.0,
+    stick_slip_radius: ArrayLike | None = None,
+) -> FrictionPlaneMap:
+    r"""The section $k_2 = $ const of the friction-parameter space (Fig. 17; the paper uses
+    $k_2 = 0$): signed distances $S_1(k)$, $S_2(k)$ and the behaviour codes.
+
+    **Arguments:** 1-D axes `k1`, `k3` (dimensionless), `D`, `V0`, the fixed `k2`, and an
+    optional B2 radius (see [`jaxfric.quadrant_map`][]).
+
+    **Returns:** a [`jaxfric.FrictionPlaneMap`][].
+    """
+    k1 = check_values(k1, "k1")
+    k3 = check_values(k3, "k3")
+    for value, label in ((D, "D"), (V0, "V0"), (k2, "k2")):
+        check_scalar(value, label, "friction_plane_map")
+    if stick_slip_radius is not None:
+        check_scalar(stick_slip_radius, "stick_slip_radius", "friction_plane_map")
+    check_positive(V0, "V0")
+    check_positive(D, "D", allow_zero=True)
+    D, V0, k2 = _float_array(D), _float_array(V0), _float_array(k2)
+    a, c = jnp.meshgrid(k1, k3)
+    k = jnp.stack([a, jnp.broadcast_to(k2, a.shape), c], -1)
+    K = K_from_k(k, D=D, V0=V0)
+    planes = friction_planes(D=D, V0=V0)
+    R = jnp.asarray(jnp.inf if stick_slip_radius is None else stick_slip_radius, V0.dtype)
+    K1, K3 = K[..., 0], K[..., 2]
+    stable = K1 > 0
+    cycle = K1 * K3 < 0
+    code = jnp.where(stable, jnp.where(cycle, S_U, S_X), jnp.where(cycle, U_S, U_X))
+    ratio = jnp.where(cycle, -4 * K1 / (3 * jnp.where(cycle, K3, 1.0)), 1.0)
+    A2 = jnp.where(cycle, jnp.sqrt(ratio), jnp.nan)
+    return FrictionPlaneMap(
+        k1=k1,
+        k3=k3,
+        k2=k2,
+        D=D,
+        V0=V0,
+        planes=planes,
+        S1=planes.S1(k),
+        S2=planes.S2(k),
+        code=code,
+        amplitude=A2,
+        validity_code=jnp.where(cycle, _validity_code(A2, V0, R), -1),
+    )
