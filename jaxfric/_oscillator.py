@@ -16,7 +16,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike
 
 from ._checks import check_finite, check_positive, is_concrete
-from ._friction import _float_array, AbstractFrictionLaw, ExponentialDecay
+from ._friction import _float_array, AbstractFrictionLaw, ExponentialDecay, Tabulated
 
 
 class Scales(eqx.Module):
@@ -76,7 +76,7 @@ class LinearStability(eqx.Module):
     **Fields:**
 
     - `extended_damping`: $K_1$.
-    - `eigenvalues`: complex array `(2,)`, roots of $\lambda^2 + K_1 \lambda + 1 = 0$
+    - `eigenvalues`: complex array `(2,)` (the batch shape + `(2,)` for a batch), roots of $\lambda^2 + K_1 \lambda + 1 = 0$
       (dimensionless; multiply by $\omega_0$ for rad/s).
     - `stable`: `K1 > 0` (both eigenvalues in the open left half plane).
     - `hyperbolic`: `K1 != 0` (no eigenvalue on the imaginary axis).
@@ -91,18 +91,26 @@ class LinearStability(eqx.Module):
     node_focus_margin: Array
 
     @property
-    def kind(self) -> str:
+    def kind(self):
         """`"stable focus"`, `"stable node"`, `"unstable focus"`, `"unstable node"`,
         `"center"` (non-hyperbolic, K1 = 0), or the degenerate `"stable/unstable improper node"`
-        at K1 = +-2."""
-        k = float(np.asarray(self.extended_damping))
-        if k == 0.0:
-            return "center"
-        side = "stable" if k > 0 else "unstable"
-        m = float(np.asarray(self.node_focus_margin))
-        if m == 0.0:
-            return f"{side} improper node"
-        return f"{side} {'node' if m > 0 else 'focus'}"
+        at K1 = +-2. A string for one oscillator; for a batched one a numpy array of strings of
+        the batch shape."""
+        k = np.asarray(self.extended_damping)
+        m = np.asarray(self.node_focus_margin)
+        if k.ndim == 0:
+            return _stability_kind(float(k), float(m))
+        kinds = [_stability_kind(float(a), float(b)) for a, b in zip(k.ravel(), m.ravel())]
+        return np.array(kinds, dtype=object).reshape(k.shape).astype(str)
+
+
+def _stability_kind(k: float, m: float) -> str:
+    if k == 0.0:
+        return "center"
+    side = "stable" if k > 0 else "unstable"
+    if m == 0.0:
+        return f"{side} improper node"
+    return f"{side} {'node' if m > 0 else 'focus'}"
 
 
 class BeltOscillator(eqx.Module):
@@ -265,11 +273,17 @@ class BeltOscillator(eqx.Module):
         return self.law.slope(self.V0)
 
     def linear_stability(self) -> LinearStability:
-        """Linear stability of steady sliding (eqs. 6-9); see [`jaxfric.LinearStability`][]."""
-        k1 = 2.0 * self.D + self.friction_slope()
+        """Linear stability of steady sliding (eqs. 6-9); see [`jaxfric.LinearStability`][].
+
+        Elementwise for batched parameter fields (the values of `jax.vmap`): every field of
+        the result has the batch shape (`eigenvalues`: the batch shape + `(2,)`)."""
+        V0 = jnp.broadcast_to(self.V0, jnp.broadcast_shapes(jnp.shape(self.V0), self._shape()))
+        # d mu / dw at w = V0, elementwise over a batch (the law is elementwise in w)
+        slope = jax.jvp(self.law, (V0,), (jnp.ones_like(V0),))[1]
+        k1 = 2.0 * self.D + slope
         disc = jax.lax.complex(k1**2 - 4.0, jnp.zeros_like(k1))  # complex of k1's precision
         root = jnp.sqrt(disc)
-        lam = jnp.stack([(-k1 + root) / 2, (-k1 - root) / 2])
+        lam = jnp.stack([(-k1 + root) / 2, (-k1 - root) / 2], axis=-1)
         return LinearStability(
             extended_damping=k1,
             eigenvalues=lam,
@@ -277,6 +291,13 @@ class BeltOscillator(eqx.Module):
             hyperbolic=k1 != 0,
             node_focus_margin=k1**2 - 4.0,
         )
+
+    def _shape(self) -> tuple[int, ...]:
+        """Broadcast shape of D and the law's scalar fields (a tabulated curve is no batch)."""
+        shapes = [jnp.shape(self.D)]
+        if not isinstance(self.law, Tabulated):
+            shapes += [jnp.shape(x) for x in jax.tree.leaves(self.law)]
+        return jnp.broadcast_shapes(*shapes)
 
     @property
     def mu_static(self) -> Array:
