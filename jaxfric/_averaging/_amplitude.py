@@ -34,20 +34,36 @@ def _gauss_legendre(n: int, dtype):
 
 
 # ----------------------------------------------------------------------------- g(A)
-def _friction_average_quadrature(osc: BeltOscillator, A: Array, n: int) -> Array:
-    r"""$\frac{1}{2\pi}\int [F(V_0 - A\cos t) - \mu(V_0)]\cos t\,dt$ for scalar `A >= 0`."""
+def _friction_average_quadrature(osc: BeltOscillator, A: Array, n: int, branch="both") -> Array:
+    r"""$\frac{1}{2\pi}\int [F(V_0 - A\cos t) - \mu(V_0)]\cos t\,dt$ for scalar `A >= 0`.
+
+    `branch="slide"` / `"cross"` evaluate only the formula of $A \le V_0$ / $A > V_0$, for
+    callers that know on which side `A` lies (the other formula would be discarded anyway).
+    """
     law, V0 = osc.law, osc.V0
     dtype = jnp.result_type(A, dtype_of(osc))
     muV = law(V0)
     sliding = A <= V0
-    # Sliding branch (w >= 0 on the whole circle): trapezoid on the circle.
+    if branch == "slide":
+        return _slide_average(osc, A, n, dtype, muV)
+    if branch == "cross":
+        return _cross_average(osc, A, n, dtype, muV)
+    slide = _slide_average(osc, jnp.where(sliding, A, jnp.zeros_like(A)), n, dtype, muV)
+    cross = _cross_average(osc, jnp.where(sliding, 2 * V0, A), n, dtype, muV)
+    return jnp.where(sliding, slide, cross)
+
+
+def _slide_average(osc, A, n, dtype, muV):
+    """Sliding branch (w >= 0 on the whole circle): trapezoid on the circle."""
     t = jnp.arange(n, dtype=dtype) * (2 * jnp.pi / n)
     c = jnp.cos(t)
-    A_s = jnp.where(sliding, A, jnp.zeros_like(A))
-    slide = jnp.mean((law(V0 - A_s * c) - muV) * c)
-    # Crossing branch: split [0, pi] at the kink t_k = arccos(V0/A) (integrand even in t).
+    return jnp.mean((osc.law(osc.V0 - A * c) - muV) * c)
+
+
+def _cross_average(osc, A_c, n, dtype, muV):
+    """Crossing branch: [0, pi] split at the kink t_k = arccos(V0/A) (integrand even in t)."""
+    law, V0 = osc.law, osc.V0
     x, wq = _gauss_legendre(n, dtype)
-    A_c = jnp.where(sliding, 2 * V0, A)
     tk = jnp.arccos(V0 / A_c)
     t1 = tk * (x + 1) / 2
     c1 = jnp.cos(t1)
@@ -55,8 +71,7 @@ def _friction_average_quadrature(osc: BeltOscillator, A: Array, n: int) -> Array
     t2 = tk + (jnp.pi - tk) * (x + 1) / 2
     c2 = jnp.cos(t2)
     p2 = (jnp.pi - tk) / 2 * jnp.sum(wq * (law(V0 - A_c * c2) - muV) * c2)
-    cross = (p1 + p2) / jnp.pi
-    return jnp.where(sliding, slide, cross)
+    return (p1 + p2) / jnp.pi
 
 
 def _friction_average_sliding(osc: BeltOscillator, A: Array, n: int) -> Array:
@@ -95,12 +110,18 @@ def _friction_average_closed(osc: BeltOscillator, A: Array, method: str, n_terms
     raise ValueError(f"no closed form for {type(law).__name__}")  # pragma: no cover
 
 
-def _rate_scalar(osc: BeltOscillator, A: Array, method: str, n_nodes: int, n_terms) -> Array:
+def _rate_scalar(
+    osc: BeltOscillator, A: Array, method: str, n_nodes: int, n_terms, branch="both"
+) -> Array:
     A = jnp.asarray(A)
     sgn = jnp.where(A < 0, -1.0, 1.0).astype(jnp.result_type(A, float))
     a = jnp.abs(A)
     if method == "quadrature":
-        fr = _friction_average_quadrature(osc, a, n_nodes)
+        if branch == "slide" and isinstance(osc.law, (ExponentialDecay, Cubic)):
+            # the closed form is the same integral, to rounding, at a fraction of the cost
+            fr = _friction_average_closed(osc, a, "closed", None)
+        else:
+            fr = _friction_average_quadrature(osc, a, n_nodes, branch)
     elif method == "sliding":
         fr = _friction_average_sliding(osc, a, n_nodes)
     else:

@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._checks import is_concrete
 from .._friction import _float_array, Cubic, ExponentialDecay, RationalDecay, Tabulated
 from .._oscillator import BeltOscillator
 
@@ -150,9 +151,15 @@ def map_points(fn, batched, shared=None, statics=(), *, cost=1):
     size = chunk_size(n, cost)
     n_chunks = -(-n // size)
     pad = n_chunks * size - n
+    # Concrete inputs are cut into chunks on the host: slicing a JAX array with a new offset
+    # would dispatch (and compile) one slice operation per chunk and leaf.
+    concrete = all(is_concrete(x) for x in leaves)
+    xp = np if concrete else jnp
+    if concrete:
+        batched = jax.tree.map(np.asarray, batched)
     if pad:
         batched = jax.tree.map(
-            lambda x: jnp.concatenate([x, jnp.broadcast_to(x[-1:], (pad, *x.shape[1:]))]),
+            lambda x: xp.concatenate([x, xp.broadcast_to(x[-1:], (pad, *x.shape[1:]))]),
             batched,
         )
     outs = [
@@ -163,6 +170,10 @@ def map_points(fn, batched, shared=None, statics=(), *, cost=1):
     ]
     if n_chunks == 1:
         out = outs[0]
+    elif concrete:
+        out = jax.tree.map(
+            lambda *xs: jnp.asarray(np.concatenate([np.asarray(x) for x in xs])), *outs
+        )
     else:
         out = jax.tree.map(lambda *xs: jnp.concatenate(xs), *outs)
     return jax.tree.map(lambda x: x[:n], out) if pad else out

@@ -62,14 +62,33 @@ def _validity_code(A, V0, R):
     return jnp.where(A < V0, VALID, jnp.where(A < R, TOUCHES_STICK, OUTSIDE_STICK_SLIP))
 
 
-def _solve_amplitudes(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max):
-    """Positive roots of g(A)/A in [lo, hi]: sign-change scan, bisection, Newton polish."""
+def _solve_amplitudes(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, relative=None):
+    """Positive roots of g(A)/A in [lo, hi]: sign-change scan, bisection, Newton polish.
+
+    `relative=(lo_rel, hi_rel)` (static floats, `lo = lo_rel V0`, `hi = hi_rel V0`) tells on
+    which side of $V_0$ every scan point lies, so the quadrature evaluates only the formula of
+    that side there (the same values as evaluating both and selecting one).
+    """
     dtype = dtype_of(osc)
     lo = jnp.asarray(lo, dtype)
     hi = jnp.asarray(hi, dtype)
     h = lambda a: _rate_scalar(osc, a, method, n_nodes, n_terms) / a
     grid = lo + (hi - lo) * jnp.linspace(0.0, 1.0, n_scan, dtype=dtype)
-    hv = jax.vmap(h)(grid)
+    if relative is not None and method == "quadrature":
+        rel = relative[0] + (relative[1] - relative[0]) * np.linspace(0.0, 1.0, n_scan)
+        # A / V0 equals rel to rounding; the margin keeps points next to V0 on the safe path
+        k1 = int(np.searchsorted(rel, 1.0 - 1e-6))
+        k2 = int(np.searchsorted(rel, 1.0 + 1e-6))
+        side = lambda branch: lambda a: _rate_scalar(osc, a, method, n_nodes, n_terms, branch) / a
+        hv = jnp.concatenate(
+            [
+                jax.vmap(side("slide"))(grid[:k1]),
+                jax.vmap(h)(grid[k1:k2]),
+                jax.vmap(side("cross"))(grid[k2:]),
+            ]
+        )
+    else:
+        hv = jax.vmap(h)(grid)
     s = jnp.sign(hv)
     change = (s[:-1] * s[1:] < 0) | ((s[1:] == 0) & (s[:-1] != 0))
     count = jnp.sum(change)

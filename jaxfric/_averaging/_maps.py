@@ -63,11 +63,12 @@ def _kind_code(K1):
 
 
 
-def _map_point(osc, bounds, method, n_nodes, n_terms, n_scan, n_max):
-    """The cycles and the steady-state type of one oscillator (traceable)."""
+def _map_point(osc, bounds, method, n_nodes, n_terms, n_scan, n_max, relative):
+    """The cycles and the steady-state type of one oscillator (traceable); `relative` are the
+    static values of `bounds`."""
     lo_rel, hi_rel = bounds
     roots, slopes, found, _ = _solve_amplitudes(
-        osc, lo_rel * osc.V0, hi_rel * osc.V0, method, n_nodes, n_terms, n_scan, n_max
+        osc, lo_rel * osc.V0, hi_rel * osc.V0, method, n_nodes, n_terms, n_scan, n_max, relative
     )
     return roots, slopes, found, _K1(osc), osc.V0, _stick_slip_radius(osc)
 
@@ -92,7 +93,7 @@ def _on_grid(osc, updates, grid_shape, lo_rel, hi_rel, method, n_nodes, n_terms,
     dtype = dtype_of(osc)
     bounds = (jnp.asarray(lo_rel, dtype), jnp.asarray(hi_rel, dtype))
     cost = int(n_scan) * (3 * int(n_nodes) if method in ("quadrature", "sliding") else 1)
-    statics = (method, int(n_nodes), n_terms, int(n_scan), int(n_max))
+    statics = (method, int(n_nodes), n_terms, int(n_scan), int(n_max), (lo_rel, hi_rel))
     out = map_points(_map_point, flat, bounds, statics, cost=cost)
     return unflatten(out, shape)
 
