@@ -39,7 +39,6 @@ converge algebraically; raise `n_nodes` for them. $g$ is continuous at $A = V_0$
 infinite right slope there.
 """
 
-
 from ._amplitude import amplitude_rate as amplitude_rate
 from ._cubic import (
     cubic_coefficients as cubic_coefficients,

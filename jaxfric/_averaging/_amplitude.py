@@ -229,4 +229,3 @@ def rate(osc, A, method, n_nodes, n_terms):
 def rate_slope(osc, A, method, n_nodes, n_terms):
     """dg/dA for an oscillator or a batch (no input checks)."""
     return _evaluate(_slope_point, _slope_all, osc, A, method, n_nodes, n_terms)
-

@@ -153,5 +153,3 @@ def friction_planes(*, D: ArrayLike, V0: ArrayLike) -> FrictionPlanes:
     return FrictionPlanes(
         normal1=n1 / norm, offset1=2 * D / norm, normal2=n2, offset2=jnp.zeros_like(V0)
     )
-
-

@@ -127,7 +127,6 @@ def _solve_amplitudes(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, rela
     return roots, slopes, found, count
 
 
-
 class AveragedCycle(eqx.Module):
     r"""A limit cycle of the averaged system: a positive root $A_2$ of $g$ (eqs. 21, 36).
 
@@ -237,7 +236,6 @@ class Averaging(eqx.Module):
                 for c in self.cycles
             ],
         }
-
 
 
 def averaging(

@@ -61,8 +61,6 @@ def _kind_code(K1):
     )
 
 
-
-
 def _map_point(osc, bounds, method, n_nodes, n_terms, n_scan, n_max, relative):
     """The cycles and the steady-state type of one oscillator (traceable); `relative` are the
     static values of `bounds`."""
@@ -80,9 +78,7 @@ def _on_grid(osc, updates, grid_shape, lo_rel, hi_rel, method, n_nodes, n_terms,
     k = len(grid_shape)
     # every parameter gets the grid axes after its batch axes, then one flat axis of points
     expanded = jax.tree.map(
-        lambda x: x
-        if _is_curve(x)
-        else jnp.broadcast_to(x, batch).reshape(batch + (1,) * k),
+        lambda x: x if _is_curve(x) else jnp.broadcast_to(x, batch).reshape(batch + (1,) * k),
         osc,
         is_leaf=_is_curve,
     )
@@ -146,7 +142,6 @@ class BifurcationDiagram(eqx.Module):
                         s += " (invalid)"
             out.append(s)
         return out
-
 
 
 def bifurcation_diagram(

@@ -83,7 +83,9 @@ class Sensitivities(eqx.Module):
 def _derivative(fun, osc: BeltOscillator, q: str):
     """d fun(osc) / d q for a parameter name or "friction_slope"."""
     if q == "friction_slope":
-        return jax.grad(lambda e: fun(_with_slope_perturbation(osc, e)))(jnp.zeros((), dtype_of(osc)))
+        return jax.grad(lambda e: fun(_with_slope_perturbation(osc, e)))(
+            jnp.zeros((), dtype_of(osc))
+        )
     return jax.grad(lambda p: fun(replace(osc, q, p)))(osc.parameter(q))
 
 
@@ -161,4 +163,3 @@ def sensitivities(
         cycle_amplitude=A,
         d_cycle_amplitude=d_amp,
     )
-
