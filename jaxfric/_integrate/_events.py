@@ -53,6 +53,16 @@ def hermite(y0: ArrayLike, y1: ArrayLike, dy0: ArrayLike, dy1: ArrayLike, h, the
     )
 
 
+def _graze_bound(g0, g1, dg0, dg1):
+    r"""A cheap necessary condition for `_graze_candidate`: on [0, 1] the Hermite basis of the
+    values is non-negative with sum 1 and those of the derivatives are bounded by 4/27 in
+    magnitude, so the cubic stays above `min(g0, g1) - 4/27 (|dg0| + |dg1|)`. With the margin
+    `1/2` instead of `4/27` it stays above `0.7 (h00 g0 + h01 g1)` wherever the bound fails,
+    far above the round-off of its evaluation, so the full test cannot dip below 0 there."""
+    interior = (dg0 < 0) & (dg1 > 0) & (g0 > 0) & (g1 > 0)
+    return interior & (jnp.minimum(g0, g1) <= 0.5 * (dg1 - dg0))
+
+
 def _graze_candidate(g0, g1, dg0, dg1):
     r"""Whether the Hermite cubic of `g` (values `g0`, `g1` > 0 at the step ends, derivatives
     `dg0 < 0 < dg1` scaled by the step length) dips below zero inside the step, and the theta

@@ -39,7 +39,7 @@ from ._base import (
     _Proposal,
     AbstractSwitch,
 )
-from ._events import _crossing_guess, _event_delta, _graze_candidate
+from ._events import _crossing_guess, _event_delta, _graze_bound, _graze_candidate
 from ._lanes import (
     _clock_tick,
     _compensated_clock,
@@ -120,8 +120,14 @@ def _exact_propose(
         seed_target = V0
     theta = _crossing_guess(sg(st.v), sg(v1), sg(st.a), sg(h), sg(seed_target))
     if grazing:
-        graze, th_graze = _graze_candidate(
-            sg(g0), sg(g1), sg(-s * h * st.a), sg(-s * h * a1)
+        gg = (sg(g0), sg(g1), sg(-s * h * st.a), sg(-s * h * a1))
+        # the extremum test (a square root and divisions per lane) only runs in iterations
+        # where some lane passes its cheap necessary bound; almost no lane ever does
+        graze, th_graze = lax.cond(
+            jnp.any(_graze_bound(*gg)),
+            lambda gg: _graze_candidate(*gg),
+            lambda gg: (jnp.zeros(gg[0].shape, bool), jnp.full_like(gg[0], 0.5)),
+            gg,
         )
         theta = jnp.where(graze & ~crossed, th_graze, theta)
         fresh_case = jnp.where(graze & (h > 0), _C_GRAZE, fresh_case)
