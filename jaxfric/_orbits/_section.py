@@ -190,7 +190,7 @@ class ForwardSlidingSwitch(AbstractSwitch):
     def accept(self, osc, st, pr, t_target):
         sg = lax.stop_gradient
         dtype = st.xi.dtype
-        z1, v1, a1, case, h = pr
+        z1, v1, a1, case, h = pr.xi1, pr.v1, pr.a1, pr.case, pr.h
         delta, a1_ok, _ = _event_delta(0.0, v1, a1)
         z_ev = z1 + sg(v1) * delta
         slip_ok = (case == _C_SLIP) | (case == _C_SLIP_END)
