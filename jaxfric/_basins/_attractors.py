@@ -631,4 +631,4 @@ def _label_exit_jit(osc, tb, xi, v, method):
 def _label_exit(osc, tb, xi, v, method):
     # every stick means "returns to stick" here
     tb = eqx.tree_at(lambda t: t.stick_label, tb, jnp.asarray(STICK_SLIP, jnp.int32))
-    return np.asarray(_label_exit_jit(osc, tb, xi, v, method))[0]
+    return np.asarray(_label_exit_jit(_plain(osc), tb, xi, v, method))[0]

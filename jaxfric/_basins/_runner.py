@@ -37,6 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
+from .._integrate import _plain_osc
 from . import _checkpoint
 from ._attractors import Attractors, find_attractors
 from ._classify import label_states
@@ -568,6 +569,7 @@ def basins(
     dtype = jnp.result_type(osc.D)
     xs = float(osc.steady_state())
     t_label = 0.0
+    posc = _plain_osc(osc, dtype)  # one labeller for every oscillator of a law type
     for i in mine:
         a, b = i * chunk_size, min((i + 1) * chunk_size, spec.n)
         got = _load_chunk(folder, i, b - a) if folder is not None else None
@@ -586,7 +588,7 @@ def basins(
         if sharding is not None:
             xi = jax.device_put(xi, sharding)
             v = jax.device_put(v, sharding)
-        lab, it = fn(osc, tb, xi, v)
+        lab, it = fn(posc, tb, xi, v)
         lab = np.asarray(lab)[: b - a]
         iters += int(np.max(np.asarray(it)))
         labels[a:b] = lab

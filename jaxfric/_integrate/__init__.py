@@ -128,6 +128,7 @@ from ._lanes import (
     _compensated_clock as _compensated_clock,
     _initial_mode as _initial_mode,
     _nominal_step as _nominal_step,
+    _plain_osc as _plain_osc,
     _step_length as _step_length,
     EV_GRAZE as EV_GRAZE,
     EV_LINE as EV_LINE,

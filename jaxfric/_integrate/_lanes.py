@@ -107,6 +107,29 @@ def _cast_osc(osc: BeltOscillator, dtype) -> BeltOscillator:
     return jax.tree.map(cast, osc)
 
 
+def _plain_osc(osc: BeltOscillator, dtype=None) -> BeltOscillator:
+    """`osc` as jitted kernels should receive it: physical scales dropped and every floating
+    parameter a strongly typed array of one dtype (default: the parameters' result type).
+    Neither the scales nor weak types enter the dynamics, so one compiled kernel then serves
+    every oscillator of a law type, with or without scales, built from Python or JAX numbers."""
+    if osc.scales is not None:
+        osc = eqx.tree_at(lambda o: o.scales, osc, None)
+    leaves = [x for x in jax.tree.leaves(osc) if not isinstance(x, bool)]
+    if dtype is None:
+        dtype = jnp.result_type(*[jnp.asarray(x).dtype for x in leaves]) if leaves else None
+        if dtype is None or not jnp.issubdtype(dtype, jnp.floating):
+            return osc
+
+    def cast(x):
+        if isinstance(x, float) or (
+            eqx.is_array(x) and jnp.issubdtype(x.dtype, jnp.floating)
+        ):
+            return jnp.asarray(x, dtype)
+        return x
+
+    return jax.tree.map(cast, osc)
+
+
 def _initial_mode(osc: BeltOscillator, xi, v, switch: str, eps):
     w = osc.V0 - v
     if switch == "smooth":

@@ -18,7 +18,7 @@ from .._checks import is_concrete
 from .._oscillator import BeltOscillator, check_state
 from ._base import AbstractSwitch
 from ._exact import ExactSwitch
-from ._lanes import _cast_osc, init_lanes, LaneState, RESULTS, STOP_NONE
+from ._lanes import _cast_osc, _plain_osc, init_lanes, LaneState, RESULTS, STOP_NONE
 from ._smooth import SmoothSwitch
 from ._tableau import ButcherTableau, get_solver
 
@@ -521,6 +521,7 @@ def simulate(
     dta = jnp.asarray(dtf, dtype)
     epsa = jnp.asarray(eps, dtype)
 
+    posc = _plain_osc(osc, dtype)  # one compilation with or without scales
     outs = []
     for start in range(0, n, chunk):
         part = flat[start : start + chunk]
@@ -528,7 +529,7 @@ def simulate(
         if m < chunk:
             pad = jnp.broadcast_to(flat[:1], (chunk - m, 2))
             part = jnp.concatenate([part, pad], axis=0)
-        o = _solve_chunk(osc, part[:, 0], part[:, 1], t0a, t1a, dta, ts, epsa, config, n_dev)
+        o = _solve_chunk(posc, part[:, 0], part[:, 1], t0a, t1a, dta, ts, epsa, config, n_dev)
         if m < chunk:
             o = jax.tree.map(lambda x: x[:m], o)
         outs.append(o)

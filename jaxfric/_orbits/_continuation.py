@@ -18,6 +18,7 @@ from ._section import (
     default_dt as _default_dt,
     max_steps_for as _max_steps,
     osc_dtype as _dtype,
+    plain,
     traced as _traced,
 )
 from ._stick_slip import _osc_at
@@ -132,9 +133,11 @@ def continue_cycles(
     dtype = _dtype(osc)
     dt_a, ms_a = _traced(osc, dt, ms)
 
+    posc = plain(osc)
+
     def evaluate(x):
         val, jac, mult, aux = _G_and_jac(
-            osc,
+            posc,
             name,
             jnp.asarray(x[0] * scale, dtype),
             jnp.asarray(x[1], dtype),

@@ -21,6 +21,7 @@ from ._section import (
     default_dt as _default_dt,
     max_steps_for as _max_steps,
     osc_dtype as _dtype,
+    plain,
     traced as _traced,
 )
 
@@ -101,7 +102,7 @@ def limit_cycle(
     A0 = jnp.atleast_1d(jnp.asarray(amplitude, _dtype(osc)))
     dt = _default_dt(dt, solver)
     ms = _max_steps(max_time, dt)
-    A, ok = _newton_cycles(osc, A0.ravel(), *_traced(osc, dt, ms), solver, rtol, atol, max_newton)
+    A, ok = _newton_cycles(plain(osc), A0.ravel(), *_traced(osc, dt, ms), solver, rtol, atol, max_newton)
     A = jnp.where(A > 0, A, A0.ravel())
     rm = return_map(osc, A, dt=dt, max_time=max_time, solver=solver, derivative=True)
     cyc = _cycle_from_map(osc, rm)

@@ -22,6 +22,7 @@ from ._section import (
     locate_in_step,
     max_steps_for,
     osc_dtype,
+    plain,
     shifted_accel,
     sliding_lanes,
     tableau,
@@ -151,7 +152,7 @@ def return_map(
     dt = default_dt(dt, solver)
     ms = max_steps_for(max_time, dt)
     (image, period, vmax, vmin, touched, result), der = _return_map_jit(
-        osc, A, *traced(osc, dt, ms), solver, derivative
+        plain(osc), A, *traced(osc, dt, ms), solver, derivative
     )
     return ReturnMap(
         amplitude=jnp.broadcast_to(A, image.shape),

@@ -37,6 +37,7 @@ from .._integrate import (
     _clock_tick,
     _crossing_guess,
     _event_delta,
+    _plain_osc,
     _Proposal,
     _step_length,
     AbstractSwitch,
@@ -87,6 +88,12 @@ def lane_shape(osc, *xs):
     arrays = [jnp.asarray(osc.D), jnp.asarray(osc.V0)] + [jnp.asarray(x) for x in xs]
     arrays += [jnp.asarray(x) for x in jax.tree.leaves(osc.law)]
     return jnp.broadcast_shapes(*[a.shape for a in arrays])
+
+
+def plain(osc):
+    """`osc` for a jitted kernel: no physical scales, strongly typed parameters of one dtype
+    (so oscillators that differ only in those share one compilation)."""
+    return _plain_osc(osc, osc_dtype(osc))
 
 
 def traced(osc, dt, max_steps):

@@ -30,6 +30,7 @@ from ._section import (
     locate_in_step,
     max_steps_for,
     osc_dtype,
+    plain,
     tableau,
     traced,
 )
@@ -203,7 +204,7 @@ def stick_slip_cycle(
     """
     dt = default_dt(dt, solver)
     ms = max_steps_for(max_time, dt)
-    r = _stick_slip_jit(osc, *traced(osc, dt, ms), solver)
+    r = _stick_slip_jit(plain(osc), *traced(osc, dt, ms), solver)
     amp = jnp.maximum(jnp.abs(r["velocity_max"]), jnp.abs(r["velocity_min"]))
     return StickSlipCycle(amplitude=amp, position_amplitude=0.5 * (r["xi_max"] - r["xi_min"]), **r)
 

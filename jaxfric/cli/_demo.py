@@ -229,8 +229,14 @@ def run(args) -> int:
     fr_rng = (
         (0.1, 10.0) if field == "alpha" else (0.5 * f0 if f0 else -1.0, 1.5 * f0 if f0 else 1.0)
     )
+    # the closed form where the law has one: on the sliding branch (A < V0, the valid cycles)
+    # it is the quadrature's integral to rounding, at a fraction of the cost
+    closed = isinstance(osc.law, jf.ExponentialDecay | jf.RationalDecay | jf.Cubic)
     smap = jf.stability_map(
-        osc, ("D", jnp.linspace(0.0, 0.1, m)), (field, jnp.linspace(*sorted(fr_rng), m))
+        osc,
+        ("D", jnp.linspace(0.0, 0.1, m)),
+        (field, jnp.linspace(*sorted(fr_rng), m)),
+        method="closed" if closed else "quadrature",
     )
     fig, _ = jp.stability_map_figure(smap)
     summary["figures"]["D_alpha_map"] = out.figure(fig, names["D_alpha_map"])
