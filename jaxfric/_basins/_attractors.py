@@ -153,28 +153,33 @@ def _plain(osc):
     )
 
 
+_PLAIN_LAST = (None, None)  # the last oscillator `_run` saw and its `_plain` form
+
+
 def _run(osc, xi, v, *, dt, t_cap, stop_section=True, stop_reverse=True):
     """Numpy front end of `_section_jit`, in batches of `_PAD` lanes."""
     xi = np.atleast_1d(np.asarray(xi, float))
     v = np.broadcast_to(np.asarray(v, float), xi.shape)
     n = xi.shape[0]
-    dtype = jnp.result_type(osc.D)
-    po = _plain(osc)
+    dtype = np.dtype(jnp.result_type(osc.D))
+    global _PLAIN_LAST
+    if _PLAIN_LAST[0] is not osc:  # a search calls this many times with one oscillator
+        _PLAIN_LAST = (osc, _plain(osc))
+    po = _PLAIN_LAST[1]
+    # numpy inputs: the kernel call transfers them (cheaper than one jnp.asarray each)
+    scalars = (
+        np.asarray(dt, dtype),
+        np.asarray(t_cap, dtype),
+        np.asarray(bool(stop_section)),
+        np.asarray(bool(stop_reverse)),
+    )
     outs = []
     for s in range(0, max(n, 1), _PAD):
-        xb = np.full(_PAD, xi[s] if n else 0.0)
-        vb = np.full(_PAD, v[s] if n else 0.0)
+        xb = np.full(_PAD, xi[s] if n else 0.0, dtype)
+        vb = np.full(_PAD, v[s] if n else 0.0, dtype)
         k = min(_PAD, n - s)
         xb[:k], vb[:k] = xi[s : s + k], v[s : s + k]
-        out = _section_jit(
-            po,
-            jnp.asarray(xb, dtype),
-            jnp.asarray(vb, dtype),
-            jnp.asarray(dt, dtype),
-            jnp.asarray(t_cap, dtype),
-            jnp.asarray(bool(stop_section)),
-            jnp.asarray(bool(stop_reverse)),
-        )
+        out = _section_jit(po, xb, vb, *scalars)
         outs.append([np.asarray(o) for o in out] + [k])
     status = np.concatenate([o[0][: o[-1]] for o in outs])
     A_first = np.concatenate([o[1][: o[-1]] for o in outs])
