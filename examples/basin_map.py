@@ -26,7 +26,7 @@ osc = jf.BeltOscillator.paper_example(D=0.04)
 V0 = float(osc.V0)
 
 # %% The cycles by shooting (the basin boundary) and the averaged prediction
-cycles = jf.find_limit_cycles(osc, amplitudes=(0.01, 0.9 * V0), n=24)
+cycles = jf.find_limit_cycles(osc, amplitude_range=(0.01, 0.9 * V0), n=24)
 for c in cycles:
     print(
         f"sliding cycle (shooting): section amplitude {float(c.section_amplitude):.6g}, "

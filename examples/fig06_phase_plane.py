@@ -50,7 +50,7 @@ print(
 
 # %% Figure
 fig, ax = plt.subplots(figsize=(6.4, 5.2), layout="constrained")
-jp.phase_portrait(osc, sol, ax=ax, linewidth=0.7)
+jp.phase_portrait_figure(osc, sol, ax=ax, linewidth=0.7)
 th = np.linspace(0, 2 * np.pi, 400)
 ax.fill(xs + V0 * np.sin(th), V0 * np.cos(th), color="tab:green", alpha=0.12, lw=0)
 ax.plot(

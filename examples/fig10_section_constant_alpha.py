@@ -5,7 +5,7 @@ sequence of phase portraits: for D < D* = gamma alpha / 2 (eq. 22) an unstable f
 valid cycle; motions grow into stick-slip); above D* a stable focus inside an unstable limit
 cycle A2 (eq. 21) while A2 < V0 (eq. 23, cond. 3); beyond cond. 3 the cycle would cross the
 stick line; for f = 2D - gamma alpha > 2 (cond. 1, eq. 28) the fixed point becomes a stable
-node. Top: the averaged bifurcation diagram (`jf.bifurcation_diagram` of the averaging
+node. Top: the averaged bifurcation diagram (`jf.averaged_bifurcation_diagram` of the averaging
 module) with the portrait type as background, the numerically continued sliding cycle
 (`jf.continue_cycles`, velocity amplitude) and the stick-slip cycle (`jf.stick_slip_branch`).
 Bottom: one computed phase portrait (exact integrator) per type.
@@ -25,7 +25,7 @@ import jaxfric.plot as jp
 
 opts = _common.options(__doc__)
 # the averaged diagram (the lead may rename it; both spellings are tried)
-averaged_diagram = getattr(jf, "averaged_bifurcation_diagram", None) or jf.bifurcation_diagram
+averaged_diagram = jf.averaged_bifurcation_diagram
 
 osc = jf.BeltOscillator.paper_example(D=0.04)
 V0 = float(osc.V0)
@@ -131,7 +131,7 @@ for k, D in enumerate([0.03, 0.045, 0.07, 1.2]):
     y0 = jnp.array([[xs + 0.25, 0.0], [xs + 0.55, 0.0], [xs - 0.1, 0.3]])
     sol = jf.simulate(o, y0, t1, dt=0.01, saveat=jf.SaveAt(ts=ts))
     a = fig.add_subplot(gs[1, k])
-    jp.phase_portrait(o, sol, ax=a, linewidth=0.4)
+    jp.phase_portrait_figure(o, sol, ax=a, linewidth=0.4)
     kind = averaged_diagram(o, "D", jnp.array([D]), method="closed").portrait_labels()[0]
     a.set_title(f"D = {D}:\n{kind}", fontsize=9)
     a.legend().remove() if k else a.legend(fontsize=6, loc="lower left")

@@ -35,7 +35,7 @@ for ax, D, tag in ((axes[0], 0.03, "(a)"), (axes[1], 0.04, "(b)")):
         f"{tag} D = {D}: xi_S = {xs:.6g} (x_S = {1e3 * float(osc.to_physical_state(jnp.array([xs, 0.0]))[0]):.5g} mm), "
         f"extended damping {float(st.extended_damping):+.5g} ({'stable' if bool(st.stable) else 'unstable'})"
     )
-    cycles = jf.find_limit_cycles(osc, amplitudes=(0.01, 0.9 * V0), n=24)
+    cycles = jf.find_limit_cycles(osc, amplitude_range=(0.01, 0.9 * V0), n=24)
     ss = jf.stick_slip_cycle(osc)
     for c in cycles:
         print(

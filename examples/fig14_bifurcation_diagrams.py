@@ -8,7 +8,7 @@ until it touches the stick line (A = V0, cond. 3 / B1), where it meets the stick
 a stable cycle A2 = sqrt(-4 K1 / (3 K3)) (eq. 36) exists on the unstable side until it reaches
 B1 and is caught by stick-slip. Both panels are `jf.numerical_bifurcation_diagram`: sliding
 cycles by shooting and pseudo-arclength continuation (velocity amplitude max |xi'|), the
-stick-slip cycle, and the first-order averaged amplitudes, drawn by `jp.bifurcation_diagram`.
+stick-slip cycle, and the first-order averaged amplitudes, drawn by `jp.numerical_bifurcation_figure`.
 
 Run: `python examples/fig14_bifurcation_diagrams.py [--quick] [--out DIR]`.
 """
@@ -61,6 +61,6 @@ for ax, osc, rng, tag in (
         if ex.any()
         else "  no stick-slip cycle on the grid"
     )
-    jp.bifurcation_diagram(bd, ax=ax, title=f"Fig. 14{tag}: {av.hopf_type} Hopf bifurcation")
+    jp.numerical_bifurcation_figure(bd, ax=ax, title=f"Fig. 14{tag}: {av.hopf_type} Hopf bifurcation")
     ax.set_xlabel("damping $D$")
 _common.save(fig, opts, "fig14_bifurcation_diagrams.png")

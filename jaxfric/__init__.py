@@ -5,13 +5,14 @@ Public API; implementation lives in the private modules.
 
 import importlib.metadata
 
+from . import _basins, _fit, _integrate
 from ._averaging import (
     amplitude_rate as amplitude_rate,
     AveragedCycle as AveragedCycle,
     Averaging as Averaging,
     averaging as averaging,
-    bifurcation_diagram as bifurcation_diagram,
-    BifurcationDiagram as BifurcationDiagram,
+    bifurcation_diagram as averaged_bifurcation_diagram,
+    BifurcationDiagram as AveragedBifurcationDiagram,
     CENTER as CENTER,
     cubic_coefficients as cubic_coefficients,
     CubicCoefficients as CubicCoefficients,
@@ -53,19 +54,17 @@ from ._basins import (
     clear_attractor_memo as clear_attractor_memo,
     DIVERGED as DIVERGED,
     find_attractors as find_attractors,
-    label_name as label_name,
     load_basins as load_basins,
     LoadedBasinMap as LoadedBasinMap,
     save_basins as save_basins,
     SLIDING_CYCLE as SLIDING_CYCLE,
-    SlidingCycle as SlidingCycle,
     STEADY_SLIDING as STEADY_SLIDING,
     STICK_SLIP as STICK_SLIP,
-    StickSlipOrbit as StickSlipOrbit,
     UniformSamples as UniformSamples,
     UNRESOLVED as UNRESOLVED,
 )
 from ._cache import enable_compilation_cache as enable_compilation_cache
+from ._deprecated import module_getattr as _module_getattr
 from ._fit import (
     compare_laws as compare_laws,
     fit_friction as fit_friction,
@@ -78,7 +77,6 @@ from ._fit import (
     load_friction_csv as load_friction_csv,
     stability_consequences as stability_consequences,
     StabilityConsequences as StabilityConsequences,
-    student_t_quantile as student_t_quantile,
     TrajectoryFit as TrajectoryFit,
     UncertainValue as UncertainValue,
 )
@@ -88,6 +86,7 @@ from ._friction import (
     Cubic as Cubic,
     ExponentialDecay as ExponentialDecay,
     law_from_name as law_from_name,
+    law_type as law_type,
     PoppStelter as PoppStelter,
     RationalDecay as RationalDecay,
     Stribeck as Stribeck,
@@ -95,18 +94,11 @@ from ._friction import (
 )
 from ._integrate import (
     ButcherTableau as ButcherTableau,
-    DP5 as DP5,
-    init_lanes as init_lanes,
-    lane_step as lane_step,
-    LaneState as LaneState,
     RESULTS as RESULTS,
-    RK4 as RK4,
-    rk_step as rk_step,
     SaveAt as SaveAt,
     simulate as simulate,
     SLIP_BACKWARD as SLIP_BACKWARD,
     SLIP_FORWARD as SLIP_FORWARD,
-    smooth_sign as smooth_sign,
     Solution as Solution,
     STICK as STICK,
 )
@@ -142,3 +134,33 @@ try:
     __version__ = importlib.metadata.version("jaxfric")
 except importlib.metadata.PackageNotFoundError:  # running from a source tree
     __version__ = "0.0.0+unknown"
+
+
+# Renamed and privatised names, for one release: each use warns (DeprecationWarning). They are
+# served by a module `__getattr__`, so they cost nothing at import and are not in `dir()`.
+__getattr__ = _module_getattr(
+    "jaxfric",
+    {
+        # renamed
+        "bifurcation_diagram": (
+            averaged_bifurcation_diagram,
+            "jaxfric.averaged_bifurcation_diagram",
+        ),
+        "BifurcationDiagram": (AveragedBifurcationDiagram, "jaxfric.AveragedBifurcationDiagram"),
+        "SlidingCycle": (LimitCycle, "jaxfric.LimitCycle"),
+        "StickSlipOrbit": (StickSlipCycle, "jaxfric.StickSlipCycle"),
+        # internals, private from 0.3
+        "rk_step": (_integrate.rk_step, "jaxfric.simulate (rk_step is internal)"),
+        "init_lanes": (_integrate.init_lanes, "jaxfric.simulate (init_lanes is internal)"),
+        "lane_step": (_integrate.lane_step, "jaxfric.simulate (lane_step is internal)"),
+        "LaneState": (_integrate.LaneState, "jaxfric.simulate (LaneState is internal)"),
+        "smooth_sign": (_integrate.smooth_sign, 'jaxfric.simulate(switch="smooth", eps=...)'),
+        "RK4": (_integrate.RK4, 'the solver name solver="rk4"'),
+        "DP5": (_integrate.DP5, 'the solver name solver="dopri5"'),
+        "student_t_quantile": (
+            _fit._statistics.student_t_quantile,
+            "scipy.stats.t.ppf (student_t_quantile is internal)",
+        ),
+        "label_name": (_basins._codes.label_name, "the basin label codes' names"),
+    },
+)

@@ -1,9 +1,11 @@
-r"""Friction laws $\mu(w)$ for the relative sliding speed $w \ge 0$ (THEORY.md section 2).
+r"""Friction laws $\mu(w)$ for the relative sliding speed $w \ge 0$ (the paper's eqs. (2)-(4)
+and (29)-(31), plus the Stribeck and tabulated laws).
 
 Every law is a final `equinox.Module` under [`jaxfric.AbstractFrictionLaw`][]. Parameters
 are array fields, so `jax.grad`, `jax.jacfwd` and `jax.vmap` reach them. A law is written in
 whatever velocity unit its parameters carry (m/s for a physical law, the velocity scale
-$\omega_0 L$ for a dimensionless one); [`AbstractFrictionLaw.rescale`][] converts exactly.
+$\omega_0 L$ for a dimensionless one); [`jaxfric.AbstractFrictionLaw.rescale`][] converts
+exactly.
 """
 
 from __future__ import annotations
@@ -53,7 +55,7 @@ class AbstractFrictionLaw(eqx.Module):
         """The same curve in a new velocity unit.
 
         Returns the law `new` with `new(w / v_scale) == self(w)` exactly: for a physical law
-        in m/s and `v_scale = omega0 * L` this is the dimensionless law of THEORY.md eq. (11).
+        in m/s and `v_scale = omega0 * L` this is the dimensionless law of the paper's eq. (11).
         """
 
     def static_friction(self) -> Array:
@@ -410,27 +412,36 @@ def all_law_types() -> tuple[type[AbstractFrictionLaw], ...]:
     return (ExponentialDecay, RationalDecay, Cubic, PoppStelter, Stribeck, Tabulated)
 
 
-def law_from_name(name: str, **params) -> AbstractFrictionLaw:
-    """Build a law from its name (`"exponential"`, `"rational"`, `"cubic"`, `"popp-stelter"`,
-    `"stribeck"`) and keyword parameters, as the CLI and config files do."""
-    table = {
-        "exponential": ExponentialDecay,
-        "exponentialdecay": ExponentialDecay,
-        "rational": RationalDecay,
-        "rationaldecay": RationalDecay,
-        "cubic": Cubic,
-        "popp-stelter": PoppStelter,
-        "poppstelter": PoppStelter,
-        "popp_stelter": PoppStelter,
-        "stribeck": Stribeck,
-    }
+_LAW_NAMES: dict[str, type[AbstractFrictionLaw]] = {
+    "exponential": ExponentialDecay,
+    "exponentialdecay": ExponentialDecay,
+    "rational": RationalDecay,
+    "rationaldecay": RationalDecay,
+    "cubic": Cubic,
+    "popp-stelter": PoppStelter,
+    "poppstelter": PoppStelter,
+    "popp_stelter": PoppStelter,
+    "stribeck": Stribeck,
+}
+
+
+def law_type(name: str) -> type[AbstractFrictionLaw]:
+    """The friction-law class called `name` (`"exponential"`, `"rational"`, `"cubic"`,
+    `"popp-stelter"`, `"stribeck"`; case and spaces ignored), as [`jaxfric.law_from_name`][]
+    reads it."""
     key = name.lower().replace(" ", "")
-    if key not in table:
+    if key not in _LAW_NAMES:
         raise ValueError(
             f"law: unknown friction law {name!r}; choose one of "
             "'exponential', 'rational', 'cubic', 'popp-stelter', 'stribeck'"
         )
-    cls = table[key]
+    return _LAW_NAMES[key]
+
+
+def law_from_name(name: str, **params) -> AbstractFrictionLaw:
+    """Build a law from its name (as [`jaxfric.law_type`][] reads it) and keyword parameters,
+    as the CLI and config files do."""
+    cls = law_type(name)
     try:
         return cls(**params)
     except TypeError as e:

@@ -10,6 +10,7 @@ attributes: the full parameter set (`parameters`, JSON text, plus flat `D`, `V0`
 from __future__ import annotations
 
 import datetime
+import importlib.metadata
 import json
 import os
 import platform
@@ -17,6 +18,7 @@ import shlex
 import sys
 import tempfile
 
+import jax
 import numpy as np
 
 from ._basins import DIVERGED, label_name, SLIDING_CYCLE, STEADY_SLIDING, STICK_SLIP, UNRESOLVED
@@ -26,8 +28,6 @@ FORMAT = "jaxfric-result/1"
 
 
 def _version() -> str:
-    import importlib.metadata
-
     try:
         return importlib.metadata.version("jaxfric")
     except importlib.metadata.PackageNotFoundError:  # running from a source tree
@@ -67,12 +67,7 @@ def provenance(*, command=None, spec=None, osc=None, kind: str) -> dict:
         "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "platform": f"{platform.platform()}; python {platform.python_version()}",
     }
-    try:
-        import jax
-
-        attrs["platform"] += f"; jax {jax.__version__} ({jax.default_backend()})"
-    except Exception:  # pragma: no cover - jax always present
-        pass
+    attrs["platform"] += f"; jax {jax.__version__} ({jax.default_backend()})"
     if osc is not None:
         p = oscillator_parameters(osc)
         attrs["parameters"] = json.dumps(p, allow_nan=False, default=_none_for_nan)

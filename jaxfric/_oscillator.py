@@ -1,4 +1,5 @@
-r"""The mass-on-a-belt oscillator (THEORY.md sections 1, 3, 4).
+r"""The mass-on-a-belt oscillator: the model (1), its linear stability (5)-(9) and the
+dimensionless form (10)-(11) of the paper.
 
 Dimensionless form, eqs. (10)-(11):
 
@@ -106,7 +107,7 @@ class LinearStability(eqx.Module):
 
 
 class BeltOscillator(eqx.Module):
-    r"""The dimensionless mass-on-a-belt oscillator, THEORY.md section 4.
+    r"""The dimensionless mass-on-a-belt oscillator, the paper's eqs. (10)-(11).
 
     $\xi'' + 2 D \xi' + \xi = \operatorname{sign}(w)\, \mu(|w|)$, $w = V_0 - \xi'$,
     $\tau = \omega_0 t$, $\xi = x / L$.

@@ -62,7 +62,7 @@ def test_belt_cycle_vs_shooting_and_a_stick_vs_scipy(belt_att):
     # the unstable cycle of the labeller's RK4 map agrees with the order-8 shooting to RK4
     # accuracy
     (c,) = att.cycles
-    (ref,) = [r for r in jf.find_limit_cycles(osc, amplitudes=(0.5, 1.5)) if not r.touches_stick]
+    (ref,) = [r for r in jf.find_limit_cycles(osc, amplitude_range=(0.5, 1.5)) if not r.touches_stick]
     assert abs(c.section_amplitude - float(ref.section_amplitude)) < 1e-6
     assert not c.stable and c.multiplier > 1
     assert c.multiplier == pytest.approx(float(ref.multiplier), rel=1e-4)
@@ -79,7 +79,6 @@ def test_belt_cycle_vs_shooting_and_a_stick_vs_scipy(belt_att):
 
 def test_one_set_of_orbit_result_types(belt_att):
     osc, att = belt_att
-    assert jf.SlidingCycle is jf.LimitCycle and jf.StickSlipOrbit is jf.StickSlipCycle
     (c,) = att.cycles
     assert isinstance(c, jf.LimitCycle) and isinstance(att.stick_slip, jf.StickSlipCycle)
     # what the basins need of an orbit is a field: the label and the trace
@@ -93,7 +92,7 @@ def test_one_set_of_orbit_result_types(belt_att):
     np.testing.assert_allclose(ss.orbit[-1], np.asarray(osc.stick_exit_state()))
     assert ss.period == pytest.approx(ss.slip_time + ss.stick_time, abs=1e-14)
     # the orbits' own results have no basin fields
-    (r,) = jf.find_limit_cycles(osc, amplitudes=(0.5, 1.5))
+    (r,) = jf.find_limit_cycles(osc, amplitude_range=(0.5, 1.5))
     assert r.label is None and r.orbit is None
 
 

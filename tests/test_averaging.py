@@ -380,7 +380,7 @@ def test_cycle_amplitude_grad_is_ift(paper):
 # ----------------------------------------------------------------------------- maps
 def test_bifurcation_diagram_matches_averaging(paper):
     Ds = jnp.linspace(0.03, 0.06, 7)
-    bd = jf.bifurcation_diagram(paper, "D", Ds)
+    bd = jf.averaged_bifurcation_diagram(paper, "D", Ds)
     assert bd.amplitudes.shape[0] == 7
     for i, D in enumerate(np.asarray(Ds)):
         av = jf.averaging(paper.replace(D=D))
@@ -398,7 +398,7 @@ def test_bifurcation_diagram_matches_averaging(paper):
 
 def test_portrait_codes():
     osc = _cubic_with(0.0, 0.0, 0.1)
-    bd = jf.bifurcation_diagram(osc, "D", jnp.array([-1.5, -0.5, 0.5, 1.5]) + 0.01)
+    bd = jf.averaged_bifurcation_diagram(osc, "D", jnp.array([-1.5, -0.5, 0.5, 1.5]) + 0.01)
     # K1 = 2D + mu'(V0) with mu'(V0) = -0.02 here, so K1 = 2 D - 0.02
     np.testing.assert_array_equal(
         np.asarray(bd.portrait_code),
@@ -449,7 +449,7 @@ def test_bad_input(paper):
     with pytest.raises(ValueError, match="shape"):
         jf.K_from_k(jnp.ones(2), D=0.0, V0=1.0)
     with pytest.raises(ValueError, match="unknown parameter"):
-        jf.bifurcation_diagram(paper, "nope", jnp.ones(3))
+        jf.averaged_bifurcation_diagram(paper, "nope", jnp.ones(3))
     with pytest.raises(TypeError):
         jf.averaging(paper.law)
 
@@ -470,7 +470,7 @@ def test_figures(tmp_path, paper):
     sm = jf.stability_map(
         paper, ("D", jnp.linspace(0, 0.1, 9)), ("alpha", jnp.linspace(0.5, 6, 8)), method="closed"
     )
-    bd = jf.bifurcation_diagram(paper, "D", jnp.linspace(0.0, 0.08, 9), method="closed")
+    bd = jf.averaged_bifurcation_diagram(paper, "D", jnp.linspace(0.0, 0.08, 9), method="closed")
     qm = jf.quadrant_map(
         jnp.linspace(-0.2, 0.2, 11), jnp.linspace(-1, 1, 11), V0=0.5, stick_slip_radius=0.7
     )
@@ -479,9 +479,9 @@ def test_figures(tmp_path, paper):
         jp.amplitude_rate_figure(av),
         jp.stability_map_figure(sm),
         jp.averaged_bifurcation_figure(bd),
-        jp.portrait_section_figure(bd),
+        jp.averaged_section_figure(bd),
         jp.quadrant_map_figure(qm),
-        jp.friction_plane_section_figure(fm),
+        jp.friction_plane_map_figure(fm),
         jp.friction_planes_figure(fm.planes, point=(-0.5, 0.2, 0.3)),
     ]
     for i, fig in enumerate(figs):

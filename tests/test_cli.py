@@ -160,7 +160,7 @@ def test_demo_quick_writes_every_figure_and_library_numbers(tmp_path):
 
     # the shooting and stick-slip numbers are the library's, called here independently
     osc = jf.BeltOscillator.paper_example(D=D)
-    cycles = jf.find_limit_cycles(osc, amplitudes=(0.01, 0.9 * float(osc.V0)))
+    cycles = jf.find_limit_cycles(osc, amplitude_range=(0.01, 0.9 * float(osc.V0)))
     assert len(s["limit_cycles"]) == len(cycles) == 1
     got, c = s["limit_cycles"][0], cycles[0]
     assert got["section_amplitude"] == pytest.approx(float(c.section_amplitude), rel=1e-12)

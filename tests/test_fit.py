@@ -14,6 +14,7 @@ import pytest
 from scipy import optimize, stats
 
 import jaxfric as jf
+from jaxfric._fit._statistics import student_t_quantile
 
 
 TRUE = jf.ExponentialDecay(mu_inf=0.25, dmu=0.15, alpha=2.0)  # the paper's Fig. 5 fit (m/s)
@@ -39,7 +40,7 @@ def _data(seed, sigma=SIGMA, law=TRUE, w=W):
 def test_student_t_quantile_matches_scipy():
     p = np.array([0.975, 0.995, 0.9, 0.6, 0.025, 0.3, 0.5])
     for df in (1.0, 2.0, 3.5, 7.0, 37.0, 1000.0):
-        got = np.asarray(jf.student_t_quantile(p, df))
+        got = np.asarray(student_t_quantile(p, df))
         np.testing.assert_allclose(got, stats.t.ppf(p, df), rtol=1e-10, atol=1e-12)
 
 

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import jaxfric as jf
-from jaxfric._fit._statistics import linearised_covariance
+from jaxfric._fit._statistics import linearised_covariance, student_t_quantile
 
 
 TRUE = jf.ExponentialDecay(mu_inf=0.25, dmu=0.15, alpha=2.0)
@@ -213,6 +213,6 @@ def test_student_t_quantile_importable_without_warning():
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        q = jf.student_t_quantile(0.975, 10.0)
+        q = student_t_quantile(0.975, 10.0)
     # reference: scipy.stats.t.ppf(0.975, 10)
     np.testing.assert_allclose(float(q), 2.228138851986274, rtol=1e-10)

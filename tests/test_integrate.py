@@ -19,6 +19,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import jaxfric as jf
+from jaxfric import _integrate as core
 
 
 # ---------------------------------------------------------------------- independent reference
@@ -224,13 +225,13 @@ def test_order_across_switches(solver, order, dts):
 # ---------------------------------------------------------------------- smooth switch
 def test_smooth_sign():
     w = jnp.linspace(-2e-3, 2e-3, 401)
-    s = jf.smooth_sign(w, 1e-3)
+    s = core.smooth_sign(w, 1e-3)
     assert jnp.all(jnp.abs(s) <= 1)
     np.testing.assert_array_equal(
         np.asarray(s[np.abs(np.asarray(w)) > 1e-3]), np.sign(w[np.abs(np.asarray(w)) > 1e-3])
     )
     # C^1: derivative continuous at |w| = eps, and finite at 0
-    g = jax.vmap(jax.grad(lambda x: jf.smooth_sign(x, 1e-3)))
+    g = jax.vmap(jax.grad(lambda x: core.smooth_sign(x, 1e-3)))
     assert abs(float(g(jnp.array([1e-3 - 1e-12]))[0])) < 1e-5
     assert float(g(jnp.array([0.0]))[0]) == pytest.approx(1.5e3)
 
@@ -432,11 +433,11 @@ def test_float32_clock_is_compensated():
     # float32 running sum is off by ~1e-4 here.
     osc = jf.BeltOscillator(D=0.1, V0=0.5, law=jf.ExponentialDecay(0.25, 0.15, 2.0))
     xs = float(osc.steady_state())
-    st = jf.init_lanes(
+    st = core.init_lanes(
         osc, jnp.asarray([xs + 0.01], jnp.float32), jnp.asarray([0.0], jnp.float32)
     )
     dt = jnp.float32(0.01)
-    step = jax.jit(lambda s: jf.lane_step(osc, s, jnp.float32(1e3), dt=dt)[0])
+    step = jax.jit(lambda s: core.lane_step(osc, s, jnp.float32(1e3), dt=dt)[0])
     st = jax.lax.fori_loop(0, 3000, lambda i, s: step(s), st)
     assert int(st.n_steps[0]) == 3000 and int(st.n_sticks[0]) == 0
     exact = 3000 * float(np.float32(0.01))  # (float64 product of the float32 step)
@@ -463,7 +464,7 @@ def test_rk_step_local_order():
         errs = []
         hs = [0.4, 0.2, 0.1]
         for h in hs:
-            x1, v1 = jf.rk_step(osc, jnp.array(xi), jnp.array(v), 1.0, h, solver)
+            x1, v1 = core.rk_step(osc, jnp.array(xi), jnp.array(v), 1.0, h, solver)
             errs.append(np.abs(np.array([float(x1), float(v1)]) - exact(h)).max())
         slope = np.polyfit(np.log(hs), np.log(errs), 1)[0]
         assert abs(slope - (order + 1)) < 0.4, (solver, errs, slope)
@@ -472,12 +473,12 @@ def test_rk_step_local_order():
 def test_lane_step_loop_matches_simulate():
     osc = paper_osc(0.03)
     y0 = jnp.array([[-0.2, 0.0], [-0.5, 1.5], [0.35, 0.1]])
-    st = jf.init_lanes(osc, y0[:, 0], y0[:, 1], 0.0)
+    st = core.init_lanes(osc, y0[:, 0], y0[:, 1], 0.0)
 
     @jax.jit
     def run(st):
         return jax.lax.while_loop(
-            lambda s: jnp.any(s.t < 10.0), lambda s: jf.lane_step(osc, s, 10.0)[0], st
+            lambda s: jnp.any(s.t < 10.0), lambda s: core.lane_step(osc, s, 10.0)[0], st
         )
 
     st = run(st)

@@ -171,7 +171,7 @@ def test_return_map_bad_input():
 # ----------------------------------------------------------------------------- sliding cycles
 def test_paper_example_unstable_cycle():
     osc = _paper(0.04)
-    cycles = jf.find_limit_cycles(osc, amplitudes=(0.01, 0.5))
+    cycles = jf.find_limit_cycles(osc, amplitude_range=(0.01, 0.5))
     assert len(cycles) == 1
     (c,) = cycles
     assert float(c.residual) < 1e-10
@@ -207,12 +207,12 @@ def test_paper_example_unstable_cycle():
 
 def test_no_cycle_below_hopf_border_exponential():
     """D = 0.03 < border: steady state unstable; averaging predicts no sliding cycle."""
-    assert jf.find_limit_cycles(_paper(0.03), amplitudes=(0.01, 0.5)) == ()
+    assert jf.find_limit_cycles(_paper(0.03), amplitude_range=(0.01, 0.5)) == ()
 
 
 def test_supercritical_cubic_stable_cycle():
     osc = _cubic(0.05)
-    (c,) = jf.find_limit_cycles(osc, amplitudes=(0.02, 0.5))
+    (c,) = jf.find_limit_cycles(osc, amplitude_range=(0.02, 0.5))
     assert 0.0 < float(c.multiplier) < 1.0
     assert bool(c.stable)
     assert float(c.residual) < 1e-10
@@ -383,12 +383,12 @@ def test_float32_dtype_kept():
 
 def test_find_limit_cycles_bad_input():
     osc = _paper(0.04)
-    with pytest.raises(ValueError, match="amplitudes"):
-        jf.find_limit_cycles(osc, amplitudes=(0.0, 0.5))
-    with pytest.raises(ValueError, match="lo < hi|amplitudes"):
-        jf.find_limit_cycles(osc, amplitudes=(0.5, 0.1))
+    with pytest.raises(ValueError, match="amplitude_range"):
+        jf.find_limit_cycles(osc, amplitude_range=(0.0, 0.5))
+    with pytest.raises(ValueError, match="lo < hi|amplitude_range"):
+        jf.find_limit_cycles(osc, amplitude_range=(0.5, 0.1))
     with pytest.raises(ValueError, match="n must be"):
-        jf.find_limit_cycles(osc, amplitudes=(0.1, 0.5), n=1)
+        jf.find_limit_cycles(osc, amplitude_range=(0.1, 0.5), n=1)
     with pytest.raises(ValueError, match="unknown parameter"):
         jf.continue_cycles(osc, "E", amplitude=0.24)
     with pytest.raises(ValueError, match="direction"):

@@ -1,4 +1,4 @@
-"""Basins of attraction (DESIGN.md "Basins"): exact labels, fractions, sweeps, checkpoints.
+"""Basins of attraction: exact labels, fractions, sweeps, checkpoints.
 
 Files: `_codes` (label constants), `_kernel` (SoA lane step with the exact switch),
 `_classify` (work-queue labelling loops: brute force and the fast section path),

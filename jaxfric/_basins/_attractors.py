@@ -4,7 +4,7 @@ largest amplitude whose orbit stays in forward slip for a whole revolution ($A_\
 its orbit touches the stick line tangentially at the stick-exit state), the fate of the
 stick-exit orbit, and the interval table of the fast path.
 
-Why the interval table is exact (THEORY.md section 7): the flow below the stick line is planar
+Why the interval table is exact: the flow below the stick line is planar
 and smooth, so the return map $P$ is monotone on $(0, A_\text{stick})$; between two
 consecutive fixed points $c_k < c_{k+1}$ the sign of $P(A) - A$ is constant, so every section
 point of that interval goes to the same end (the lower end if $P(A) < A$, the upper end
@@ -389,7 +389,10 @@ def _find_attractors(osc, method, dt, t_max, n_scan, cycles, cycle_search):
 
     if cycles is None and cycle_search == "orbits":
         found = find_limit_cycles(
-            osc, amplitudes=(1e-3 * a_stick, a_stick * (1 - 1e-6)), n=128, include_touching=False
+            osc,
+            amplitude_range=(1e-3 * a_stick, a_stick * (1 - 1e-6)),
+            n=128,
+            include_touching=False,
         )
         cycles = [float(c.section_amplitude) for c in found]
     brackets = []

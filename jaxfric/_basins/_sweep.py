@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import os
+
 import equinox as eqx
 import numpy as np
 
+from .._averaging import averaging, hopf_border
 from ._codes import DIVERGED, SLIDING_CYCLE, STEADY_SLIDING, STICK_SLIP, UNRESOLVED
 from ._runner import basins
 
@@ -47,24 +50,21 @@ class BasinSweep(eqx.Module):
 
 
 def _averaged_amplitude(osc):
-    try:
-        from .._averaging import averaging
-    except Exception:  # pragma: no cover - averaging module absent
-        return np.nan
+    """The first averaged cycle amplitude, NaN without a cycle or where averaging does not
+    apply to the oscillator (its `ValueError`)."""
     try:
         av = averaging(osc)
-        amps = [float(c.amplitude) for c in av.cycles]
-        return amps[0] if amps else np.nan
-    except Exception:
+    except ValueError:
         return np.nan
+    amps = [float(c.amplitude) for c in av.cycles]
+    return amps[0] if amps else np.nan
 
 
 def _hopf_border(osc, name):
+    """The Hopf border in `name`, NaN where averaging does not apply (its `ValueError`)."""
     try:
-        from .._averaging import hopf_border
-
         return float(hopf_border(osc, name))
-    except Exception:
+    except ValueError:
         return np.nan
 
 
@@ -92,8 +92,6 @@ def basin_sweep(osc, name: str, values, grid_or_samples, **basins_kwargs) -> Bas
         o = osc.replace(**{name: val})
         kw = dict(basins_kwargs)
         if ckpt is not None:
-            import os
-
             kw["checkpoint"] = os.path.join(os.fspath(ckpt), f"value_{k:04d}")
         maps.append(basins(o, grid_or_samples, **kw))
     n_cyc = max([len(m.attractors.stable_cycles) for m in maps] + [0])

@@ -27,6 +27,5 @@ from ._initial_guess import initial_guess as initial_guess
 from ._statistics import (
     FIT_RESULTS as FIT_RESULTS,
     IdentifiabilityWarning as IdentifiabilityWarning,
-    student_t_quantile as student_t_quantile,
 )
 from ._trajectory import fit_trajectory as fit_trajectory, TrajectoryFit as TrajectoryFit

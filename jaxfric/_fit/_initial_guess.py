@@ -9,7 +9,7 @@ from .._friction import (
     AbstractFrictionLaw,
     Cubic,
     ExponentialDecay,
-    law_from_name,
+    law_type,
     PoppStelter,
     RationalDecay,
     Stribeck,
@@ -86,27 +86,12 @@ def initial_guess(law: str | type[AbstractFrictionLaw], w: ArrayLike, mu: ArrayL
 def _law_class(law) -> type[AbstractFrictionLaw]:
     """The law class of a law, a law class or a law name."""
     if isinstance(law, str):
-        return type(law_from_name(law, **_dummy_params(law)))
+        return law_type(law)
     if isinstance(law, type) and issubclass(law, AbstractFrictionLaw):
         return law
     if isinstance(law, AbstractFrictionLaw):
         return type(law)
     raise TypeError(f"law must be a friction law, a law class or a name, got {law!r}")
-
-
-def _dummy_params(name: str) -> dict:
-    """Valid parameters for the law called `name`, so that `law_from_name` can build one
-    (and so reveal its class); an unknown name raises `law_from_name`'s error."""
-    key = name.lower().replace(" ", "")
-    if key in ("exponential", "exponentialdecay", "rational", "rationaldecay"):
-        return dict(mu_inf=0.2, dmu=0.1, alpha=1.0)
-    if key == "cubic":
-        return dict(mu0=0.3, k1=0.0, k2=0.0, k3=0.0)
-    if key in ("popp-stelter", "poppstelter", "popp_stelter"):
-        return dict(mu0=0.3, dmu=0.1, vm=1.0)
-    if key == "stribeck":
-        return dict(mu_c=0.2, mu_s=0.3, v_s=1.0)
-    return {}  # law_from_name then raises its error naming the known laws
 
 
 def resolve_start(law, w, mu) -> AbstractFrictionLaw:

@@ -2,7 +2,8 @@ r"""Periodic orbits of the belt oscillator: return map, shooting, Floquet multip
 the stick-slip cycle, continuation and bifurcation data.
 
 **Sliding cycles.** A *sliding* limit cycle stays in forward slip ($w = V_0 - \xi' > 0$), so it
-is a periodic orbit of the smooth forward-sliding flow (THEORY.md section 4)
+is a periodic orbit of the smooth forward-sliding flow (the dimensionless equation (11) of the
+paper, in forward slip)
 
 $$\xi'' + 2 D \xi' + \xi = \mu(V_0 - \xi').$$
 
@@ -32,9 +33,9 @@ Modules: `_results` (result types and codes), `_section` (the use of the core), 
 (shooting, `find_limit_cycles`), `_stick_slip`, `_continuation`, `_diagram`.
 
 **The stick-slip cycle.** Every stick phase ends at the same state
-$y_e = (\mu(0) - 2 D V_0,\ V_0)$ (THEORY.md section 7). The orbit from $y_e$ slips forward; when
-$w$ returns to $0$ the stick test $|\xi + 2 D V_0| \le \mu(0)$ decides stick or reversal. Once it
-sticks, the analytic stick phase ($\xi' = V_0$) brings it back to $y_e$ exactly: the stick-slip
+$y_e = (\mu(0) - 2 D V_0,\ V_0)$ (stick ends exactly when $\xi + 2DV_0 = \mu(0)$). The orbit
+from $y_e$ slips forward; when $w$ returns to $0$ the stick test $|\xi + 2 D V_0| \le \mu(0)$
+decides stick or reversal. Once it sticks, the analytic stick phase ($\xi' = V_0$) brings it back to $y_e$ exactly: the stick-slip
 cycle exists. If instead its section amplitude decreases from one crossing of $\Sigma$ to the
 next without sticking, the orbit is nested inside its previous loop forever (planar flow, monotone
 return map) and never sticks again: the cycle does not exist (the exit orbit decays to a sliding

@@ -13,6 +13,7 @@ import optimistix as optx
 from jaxtyping import ArrayLike
 
 from .._checks import check_positive, check_range
+from .._deprecated import renamed_kwargs
 from .._oscillator import BeltOscillator
 from ._results import LimitCycle, ORBIT_RESULTS, ReturnMap
 from ._return_map import _return_map_impl, return_map
@@ -117,9 +118,10 @@ def limit_cycle(
     return cyc
 
 
+@renamed_kwargs(amplitudes="amplitude_range")
 def find_limit_cycles(
     osc: BeltOscillator,
-    amplitudes: tuple[float, float] = (0.01, 0.5),
+    amplitude_range: tuple[float, float] = (0.01, 0.5),
     *,
     n: int = 64,
     dt: float | None = None,
@@ -131,15 +133,16 @@ def find_limit_cycles(
 ) -> tuple[LimitCycle, ...]:
     r"""All sliding limit cycles with section amplitude in a range.
 
-    Evaluates $F(A) = P(A) - A$ on a vectorised grid of `n` amplitudes in `amplitudes = (lo,
-    hi)`, brackets its sign changes (between grid points where the map is defined), and solves
+    Evaluates $F(A) = P(A) - A$ on a vectorised grid of `n` amplitudes in `amplitude_range =
+    (lo, hi)`, brackets its sign changes (between grid points where the map is defined), and solves
     all brackets at once by a safeguarded Newton iteration (Newton steps with the autodiff
     derivative $P'(A) - 1$, bisection when a step leaves its bracket), to `rtol`/`atol`.
 
     **Arguments:**
 
     - `osc`: the oscillator (scalar parameters).
-    - `amplitudes`: `(lo, hi)`, `0 < lo < hi`, section amplitudes $A = \xi - \xi_S$.
+    - `amplitude_range`: `(lo, hi)`, `0 < lo < hi`, section amplitudes $A = \xi - \xi_S$
+      (`amplitudes=` is its deprecated name).
     - `n`: number of grid points (>= 2). Cycles closer together than the grid spacing may be
       missed (two roots in one cell).
     - `include_touching`: keep cycles that reach $w = 0$ (flagged `touches_stick`); with
@@ -152,15 +155,15 @@ def find_limit_cycles(
 
         ```python
         osc = jf.BeltOscillator.paper_example(D=0.04)
-        (cyc,) = jf.find_limit_cycles(osc, amplitudes=(0.01, 0.5))
+        (cyc,) = jf.find_limit_cycles(osc, amplitude_range=(0.01, 0.5))
         cyc.multiplier > 1   # unstable: the subcritical Hopf bifurcation
         ```
     """
-    lo, hi = amplitudes
-    check_positive(lo, "amplitudes[0]")
-    check_range(hi, "amplitudes[1]", lo=float(lo))
+    lo, hi = amplitude_range
+    check_positive(lo, "amplitude_range[0]")
+    check_range(hi, "amplitude_range[1]", lo=float(lo))
     if float(hi) <= float(lo):
-        raise ValueError(f"amplitudes must be (lo, hi) with lo < hi, got {amplitudes}")
+        raise ValueError(f"amplitude_range must be (lo, hi) with lo < hi, got {amplitude_range}")
     if int(n) < 2:
         raise ValueError(f"n must be >= 2, got {n}")
     dt = _default_dt(dt, solver)

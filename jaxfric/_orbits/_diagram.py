@@ -6,6 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._averaging import bifurcation_diagram as averaged_diagram
+from .._deprecated import renamed_kwargs
 from .._oscillator import BeltOscillator
 from ._continuation import _join, continue_cycles
 from ._cycles import find_limit_cycles
@@ -23,13 +24,14 @@ def _averaged(osc, name, grid):
         return None
 
 
+@renamed_kwargs(amplitudes="amplitude_range")
 def numerical_bifurcation_diagram(
     osc: BeltOscillator,
     name: str,
     parameter_range: tuple[float, float],
     *,
     n: int = 41,
-    amplitudes: tuple[float, float] | None = None,
+    amplitude_range: tuple[float, float] | None = None,
     n_starts: int = 3,
     dt: float | None = None,
     solver: str = "dopri8",
@@ -51,7 +53,8 @@ def numerical_bifurcation_diagram(
     - `osc`: the oscillator (other parameters fixed).
     - `name`: the parameter; `parameter_range`: `(lo, hi)`.
     - `n`: grid size of the stick-slip/averaged data.
-    - `amplitudes`: section-amplitude search range (default `(0.005, V0)`).
+    - `amplitude_range`: section-amplitude search range (default `(0.005, V0)`;
+      `amplitudes=` is its deprecated name).
     - `n_starts`: parameter values at which cycles are searched.
     - `dt`, `solver`, `ds`, `max_points`: numerical options; `stick_slip_max_time`: horizon.
 
@@ -62,13 +65,13 @@ def numerical_bifurcation_diagram(
         raise ValueError(f"parameter_range must be (lo, hi) with lo < hi, got {parameter_range}")
     dt_ = _default_dt(dt, solver)
     grid = np.linspace(lo, hi, int(n))
-    if amplitudes is None:
-        amplitudes = (0.005, float(np.asarray(osc.V0)))
+    if amplitude_range is None:
+        amplitude_range = (0.005, float(np.asarray(osc.V0)))
     branches = []
     starts = np.linspace(lo, hi, int(n_starts) + 2)[1:-1] if n_starts > 0 else []
     for p in starts:
         o = _osc_at(osc, name, float(p))
-        for cyc in find_limit_cycles(o, amplitudes, dt=dt_, solver=solver):
+        for cyc in find_limit_cycles(o, amplitude_range, dt=dt_, solver=solver):
             A = float(cyc.section_amplitude)
             known = False
             for b in branches:

@@ -227,7 +227,7 @@ class NumericalBifurcationDiagram(eqx.Module):
     - `stick_slip`: a [`jaxfric.StickSlipBranch`][] over `parameter_grid`.
     - `parameter_grid`: the grid of the stick-slip branch and the averaged prediction.
     - `averaged`: the first-order averaging prediction (on a finer grid of the range), a
-      [`jaxfric.BifurcationDiagram`][] of `jaxfric.bifurcation_diagram` (`None` if unavailable).
+      [`jaxfric.AveragedBifurcationDiagram`][] of `jaxfric.averaged_bifurcation_diagram` (`None` if unavailable).
     - `linear_border`: the parameter value where the extended damping $K_1$ vanishes in the
       range (NaN if none).
     - `extended_damping`: $K_1 = 2D + \mu'(V_0)$ on `parameter_grid` (steady state stable where

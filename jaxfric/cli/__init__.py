@@ -12,6 +12,9 @@ import os
 import shlex
 import sys
 
+import jax
+import matplotlib
+
 import jaxfric as jf
 
 from . import (
@@ -42,23 +45,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _prepare_runtime(args) -> None:
-    import jax
-    import matplotlib
-
     # The CLI is an application: float64, and figures only ever go to files.
     jax.config.update("jax_enable_x64", True)
-    matplotlib.use("Agg")
+    matplotlib.use("Agg")  # fine after pyplot's import: no figure exists yet
     off = os.environ.get("JAXFRIC_NO_CACHE", "").strip().lower() in ("1", "true", "yes", "on")
     if getattr(args, "no_cache", False) or off:
         _options.log.debug("compilation cache off")
         return
-    enable = getattr(jf, "enable_compilation_cache", None)
-    if enable is not None:
-        try:
-            where = enable()
-            _options.log.debug("compilation cache: %s", where)
-        except Exception as e:  # a read-only home must not stop the command
-            _options.log.warning("compilation cache not enabled: %s", e)
+    try:
+        where = jf.enable_compilation_cache()
+        _options.log.debug("compilation cache: %s", where)
+    except ValueError as e:  # a read-only home must not stop the command
+        _options.log.warning("compilation cache not enabled: %s", e)
 
 
 def main(argv: list[str] | None = None) -> int:

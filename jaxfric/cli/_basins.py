@@ -13,9 +13,12 @@ from __future__ import annotations
 import argparse
 import math
 
+import jax
 import numpy as np
 
 import jaxfric as jf
+import jaxfric.plot as jp
+from jaxfric._basins._codes import label_name
 
 from . import _options as o
 
@@ -133,8 +136,6 @@ def n_states(st) -> int:
 
 def distributed(args) -> None:
     if args.coordinator is not None:
-        import jax
-
         jax.distributed.initialize(
             coordinator_address=args.coordinator,
             num_processes=args.num_processes,
@@ -174,7 +175,7 @@ def summary(bm, spec, args) -> dict:
         "kind": bm.kind,
         "n_states": int(np.asarray(bm.labels).size),
         "labels": {
-            jf.label_name(k): {"code": int(k), "fraction": fr[k], "stderr": se.get(k)} for k in fr
+            label_name(k): {"code": int(k), "fraction": fr[k], "stderr": se.get(k)} for k in fr
         },
         "min_disturbance": bm.min_disturbance,
         "min_disturbance_exact": bm.min_disturbance_exact,
@@ -201,8 +202,6 @@ def summary(bm, spec, args) -> dict:
 
 
 def figure(args, bm, osc):
-    import jaxfric.plot as jp  # imports pyplot: only after main() selected Agg
-
     fig, ax = jp.basin_map_figure(bm)
     if osc.scales is not None:
         jp.physical_axes(ax, osc)
@@ -210,8 +209,6 @@ def figure(args, bm, osc):
 
 
 def run(args) -> int:
-    import jax
-
     check_states(args)
     o.check_dpi(args)
     osc, spec = o.oscillator(args)

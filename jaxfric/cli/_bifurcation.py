@@ -2,7 +2,7 @@
 diagram of the sliding cycles and the stick-slip cycle, with the averaged prediction.
 
 A thin layer over the public API (`numerical_bifurcation_diagram`, `jaxfric.to_dataset`,
-`jaxfric.plot.bifurcation_diagram`); writes `bifurcation_<param>.nc`, `.json`, two CSV files
+`jaxfric.plot.numerical_bifurcation_figure`); writes `bifurcation_<param>.nc`, `.json`, two CSV files
 (`_branches.csv`, `_stick_slip.csv`, dimensionless) and a figure.
 """
 
@@ -14,6 +14,7 @@ import csv
 import numpy as np
 
 import jaxfric as jf
+import jaxfric.plot as jp
 
 from . import _options as o
 
@@ -107,8 +108,6 @@ def _write_csvs(bd, name, stem_paths):
 
 
 def run(args) -> int:
-    import jaxfric.plot as jp  # imports pyplot: only after main() selected Agg
-
     o.check_dpi(args)
     osc, spec = o.oscillator(args)
     name, lo, hi, n = parameter_range(args, osc)
@@ -128,7 +127,7 @@ def run(args) -> int:
     data["command"] = args.command_line
     data["jaxfric_version"] = jf.__version__
     src = ", ".join(spec["sources"])
-    fig, ax = jp.bifurcation_diagram(bd, title=f"{src}: bifurcation diagram in {name}")
+    fig, ax = jp.numerical_bifurcation_figure(bd, title=f"{src}: bifurcation diagram in {name}")
     if osc.scales is not None:
         jp.physical_parameter_axis(ax, osc, name)
     paths = [out.netcdf(ds, f"{stem}.nc"), out.json(data, f"{stem}.json")]

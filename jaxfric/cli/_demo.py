@@ -8,9 +8,13 @@ from __future__ import annotations
 import os
 import time
 
+import jax.numpy as jnp
+import matplotlib.pyplot as plt
 import numpy as np
 
 import jaxfric as jf
+import jaxfric.plot as jp
+from jaxfric._basins._codes import label_name
 
 from . import _options as o
 
@@ -76,11 +80,6 @@ def _print_oscillator(s: dict) -> None:
 
 
 def run(args) -> int:
-    import jax.numpy as jnp
-    import matplotlib.pyplot as plt
-
-    import jaxfric.plot as jp  # imports pyplot: only after main() selected Agg
-
     t_start = time.perf_counter()
     o.check_dpi(args)
     osc, spec = o.oscillator(args)
@@ -131,7 +130,7 @@ def run(args) -> int:
     steps.update(1)
 
     print("== Periodic orbits by shooting (exact system) ==")
-    cycles = jf.find_limit_cycles(osc, amplitudes=(0.01, 0.9 * _f(osc.V0)))
+    cycles = jf.find_limit_cycles(osc, amplitude_range=(0.01, 0.9 * _f(osc.V0)))
     summary["limit_cycles"] = []
     for c in cycles:
         d = {
@@ -181,7 +180,7 @@ def run(args) -> int:
         xs = _f(oo.steady_state())
         y0 = jnp.array([[xs + a, 0.0] for a in offsets])
         sol = jf.simulate(oo, y0, t1, dt=0.01, saveat=jf.SaveAt(ts=ts))
-        jp.phase_portrait(oo, sol, ax=ax)
+        jp.phase_portrait_figure(oo, sol, ax=ax)
     if osc.scales is not None:
         jp.physical_axes(axes[1], osc)
     summary["figures"]["phase_portraits"] = out.figure(fig, names["phase_portraits"])
@@ -194,7 +193,7 @@ def run(args) -> int:
     xg = jnp.linspace(xs - 1.3 * V0, xs + 1.3 * V0, n)
     vg = jnp.linspace(-1.3 * V0, 1.05 * V0, n)
     bm = jf.basins(osc, (xg, vg), progress=False)
-    fr = {jf.label_name(k): v for k, v in bm.fractions.items()}
+    fr = {label_name(k): v for k, v in bm.fractions.items()}
     summary["basins"] = {
         "grid": [n, n],
         "fractions": fr,
@@ -213,7 +212,7 @@ def run(args) -> int:
     else:
         lo, hi = 0.5 * D_map, 1.5 * D_map
     bd = jf.numerical_bifurcation_diagram(osc, "D", (lo, hi), n=9 if quick else 31)
-    fig, ax = jp.bifurcation_diagram(bd)
+    fig, ax = jp.numerical_bifurcation_figure(bd)
     if osc.scales is not None:
         jp.physical_parameter_axis(ax, osc, "D")
     summary["figures"]["bifurcation"] = out.figure(fig, names["bifurcation"])

@@ -16,6 +16,7 @@ import warnings
 import numpy as np
 
 import jaxfric as jf
+import jaxfric.plot as jplot
 
 from . import _options as o
 
@@ -127,8 +128,6 @@ def _aliases(args) -> None:
 
 
 def run(args) -> int:
-    import jaxfric.plot as jplot  # imports pyplot: only after main() selected Agg
-
     _aliases(args)
     o.check_dpi(args)
     for k, v in (

@@ -17,7 +17,11 @@ import logging
 import math
 import os
 import sys
+import time
 import tomllib
+
+import matplotlib.pyplot as plt
+from tqdm import tqdm
 
 import jaxfric as jf
 from jaxfric import _io
@@ -499,8 +503,6 @@ class Outputs:
         return _io.write_json(data, self.path(name), overwrite=True)
 
     def figure(self, fig, name: str) -> str:
-        import matplotlib.pyplot as plt
-
         p = self.path(name)
         fig.savefig(p, dpi=self.args.dpi)
         plt.close(fig)
@@ -525,8 +527,6 @@ def progress_enabled(args) -> bool:
 
 def bar(args, total, desc: str, unit: str = "it"):
     """A tqdm bar on stderr (disabled when stderr is not a terminal or with --quiet)."""
-    from tqdm import tqdm
-
     return tqdm(
         total=total,
         desc=desc,
@@ -540,8 +540,6 @@ def bar(args, total, desc: str, unit: str = "it"):
 @contextlib.contextmanager
 def phase(args, desc: str):
     """A one-step bar (elapsed time) around a library call without a progress hook."""
-    import time
-
     t0 = time.perf_counter()
     log.debug("%s ...", desc)
     with bar(args, 1, desc, unit="phase") as b:

@@ -6,9 +6,12 @@ from __future__ import annotations
 
 import argparse
 
+import jax
 import numpy as np
 
 import jaxfric as jf
+import jaxfric.plot as jp
+from jaxfric._basins._codes import label_name
 
 from . import _basins, _options as o
 
@@ -79,10 +82,6 @@ def _values(args, osc, spec):
 
 
 def run(args) -> int:
-    import jax
-
-    import jaxfric.plot as jp  # imports pyplot: only after main() selected Agg
-
     _basins.check_states(args)
     o.check_dpi(args)
     osc, spec = o.oscillator(args)
@@ -112,7 +111,7 @@ def run(args) -> int:
     if jax.process_index() != 0:
         return 0
     ds = jf.to_dataset(sw, osc=osc, **o.provenance_kwargs(args, spec))
-    names = [jf.label_name(c) for c in sw.label_codes]
+    names = [label_name(c) for c in sw.label_codes]
     data = {
         "parameter": name,
         "values": sw.values,

@@ -6,7 +6,8 @@ import numpy as np
 from matplotlib.colors import BoundaryNorm, ListedColormap
 from matplotlib.patches import Patch
 
-from .. import averaging, label_name, SLIDING_CYCLE
+from .. import averaging, SLIDING_CYCLE
+from .._basins._codes import label_name
 from ._common import new_axes
 
 

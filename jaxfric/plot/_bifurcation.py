@@ -7,7 +7,7 @@ import numpy as np
 from ._common import new_axes
 
 
-def bifurcation_diagram(
+def numerical_bifurcation_figure(
     diagram,
     *,
     ax=None,

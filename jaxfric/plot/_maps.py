@@ -8,7 +8,7 @@ import numpy as np
 from matplotlib.colors import ListedColormap
 from matplotlib.patches import Patch
 
-from ._common import new_axes
+from ._common import new_axes, plt
 
 
 _QUADRANT_COLORS = ["#cfe8cf", "#cfd8f0", "#f5e3c0", "#f3c9c9"]  # S/x, S/U, U/S, U/x
@@ -127,7 +127,7 @@ def _draw_branches(ax, diagram, *, show_V0=True):
 def averaged_bifurcation_figure(
     diagram, *, ax=None, show_V0: bool = True, title: str | None = None
 ):
-    r"""Fig. 14: averaged bifurcation diagram from a [`jaxfric.BifurcationDiagram`][]: the
+    r"""Fig. 14: averaged bifurcation diagram from a [`jaxfric.AveragedBifurcationDiagram`][]: the
     steady state $A = 0$ and the cycle amplitudes against the parameter, stable solid,
     unstable dashed; cycles beyond the stick line ($A \ge V_0$, invalid) in grey.
 
@@ -142,10 +142,10 @@ def averaged_bifurcation_figure(
     return fig, ax
 
 
-def portrait_section_figure(diagram, *, ax=None, title: str | None = None):
+def averaged_section_figure(diagram, *, ax=None, title: str | None = None):
     r"""Fig. 10: a section through the parameter map (e.g. $D$ varied at constant $\alpha$):
     bands coloured by the type of the steady state (node/focus, stable/unstable; cond. 1, 2, 4)
-    with the averaged cycle amplitudes on top, from a [`jaxfric.BifurcationDiagram`][].
+    with the averaged cycle amplitudes on top, from a [`jaxfric.AveragedBifurcationDiagram`][].
 
     **Returns:** `(fig, ax)`.
     """
@@ -214,7 +214,7 @@ def quadrant_map_figure(qmap, *, ax=None, title: str | None = None):
     return fig, ax
 
 
-def friction_plane_section_figure(fmap, *, ax=None, title: str | None = None):
+def friction_plane_map_figure(fmap, *, ax=None, title: str | None = None):
     r"""Fig. 17: a section $k_2 =$ const of friction-parameter space from a
     [`jaxfric.FrictionPlaneMap`][]: the codes as in Fig. 12, and the lines $S_1 = 0$ (Hopf
     border) and $S_2 = 0$; cycles exist only in the wedge between them.
@@ -257,8 +257,6 @@ def friction_planes_figure(
 
     **Returns:** `(fig, ax)`.
     """
-    import matplotlib.pyplot as plt
-
     if ax is None:
         fig = plt.figure(figsize=(6.5, 5.5), layout="constrained")
         ax = fig.add_subplot(projection="3d")

@@ -7,7 +7,7 @@ import numpy as np
 from ._common import new_axes
 
 
-def phase_portrait(
+def phase_portrait_figure(
     osc,
     sol,
     *,
@@ -74,7 +74,7 @@ def phase_portrait(
     return fig, ax
 
 
-def time_series(osc, sol, *, ax=None, index=0):
+def time_series_figure(osc, sol, *, ax=None, index=0):
     r"""Position $\xi(\tau)$ of one simulated trajectory (`index` into the flattened batch),
     stick phases shaded."""
     fig, ax = new_axes(ax)
