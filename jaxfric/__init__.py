@@ -3,7 +3,7 @@
 Public API; implementation lives in the private modules.
 """
 
-import importlib.metadata
+import importlib.metadata as _metadata
 
 from . import _basins, _fit, _integrate
 from ._averaging import (
@@ -131,8 +131,8 @@ from ._oscillator import (
 
 
 try:
-    __version__ = importlib.metadata.version("jaxfric")
-except importlib.metadata.PackageNotFoundError:  # running from a source tree
+    __version__ = _metadata.version("jaxfric")
+except _metadata.PackageNotFoundError:  # running from a source tree
     __version__ = "0.0.0+unknown"
 
 

@@ -1,0 +1,276 @@
+"""One vocabulary: deprecated aliases, renamed keywords, the public API and its imports."""
+
+import ast
+import inspect
+import pathlib
+import re
+import warnings
+
+import pytest
+
+import jaxfric as jf
+import jaxfric.plot as jp
+from jaxfric import _basins, _fit, _integrate
+from jaxfric._deprecated import renamed_kwargs
+
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "jaxfric"
+
+# (module, old name, the object it must give, the new public name or None if now internal)
+ALIASES = [
+    (jf, "bifurcation_diagram", jf.averaged_bifurcation_diagram, "averaged_bifurcation_diagram"),
+    (jf, "BifurcationDiagram", jf.AveragedBifurcationDiagram, "AveragedBifurcationDiagram"),
+    (jf, "SlidingCycle", jf.LimitCycle, "LimitCycle"),
+    (jf, "StickSlipOrbit", jf.StickSlipCycle, "StickSlipCycle"),
+    (jf, "rk_step", _integrate.rk_step, None),
+    (jf, "init_lanes", _integrate.init_lanes, None),
+    (jf, "lane_step", _integrate.lane_step, None),
+    (jf, "LaneState", _integrate.LaneState, None),
+    (jf, "smooth_sign", _integrate.smooth_sign, None),
+    (jf, "RK4", _integrate.RK4, None),
+    (jf, "DP5", _integrate.DP5, None),
+    (jf, "student_t_quantile", _fit._statistics.student_t_quantile, None),
+    (jf, "label_name", _basins._codes.label_name, None),
+    (jp, "bifurcation_diagram", jp.numerical_bifurcation_figure, "numerical_bifurcation_figure"),
+    (jp, "phase_portrait", jp.phase_portrait_figure, "phase_portrait_figure"),
+    (jp, "time_series", jp.time_series_figure, "time_series_figure"),
+    (
+        jp,
+        "friction_plane_section_figure",
+        jp.friction_plane_map_figure,
+        "friction_plane_map_figure",
+    ),
+    (jp, "portrait_section_figure", jp.averaged_section_figure, "averaged_section_figure"),
+]
+
+
+def _id(case):
+    return f"{case[0].__name__}.{case[1]}"
+
+
+@pytest.mark.parametrize("case", ALIASES, ids=_id)
+def test_deprecated_alias_warns_and_gives_the_new_object(case):
+    module, old, obj, new = case
+    with pytest.warns(DeprecationWarning, match=rf"{module.__name__}\.{old} is deprecated") as rec:
+        got = getattr(module, old)
+    assert got is obj
+    msg = str(rec[0].message)
+    assert "removed in 0.3" in msg
+    if new is not None:
+        assert f"{module.__name__}.{new}" in msg
+    # old names are not part of the public listing (dir, the API reference)
+    assert old not in dir(module)
+
+
+@pytest.mark.parametrize("module", [jf, jp], ids=lambda m: m.__name__)
+def test_unknown_attribute_is_an_attribute_error(module):
+    with pytest.raises(AttributeError, match="no attribute 'no_such_name'"):
+        module.no_such_name  # noqa: B018
+    assert not hasattr(module, "no_such_name")
+
+
+def test_deprecated_module_attribute_points_to_the_caller():
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        jf.rk_step  # noqa: B018
+    assert rec[0].filename == __file__
+
+
+# --------------------------------------------------------------------------- renamed keywords
+@renamed_kwargs(old="new", older="newer")
+def _f(x, *, new=1, newer=2):
+    """x, new, newer."""
+    return (x, new, newer)
+
+
+def test_renamed_kwargs_maps_the_old_keyword():
+    with pytest.warns(DeprecationWarning, match=r"_f\(old=\) is deprecated; use _f\(new=\)"):
+        assert _f(0, old=5) == _f(0, new=5) == (0, 5, 2)
+    with pytest.warns(DeprecationWarning, match="older="):
+        assert _f(0, older=7) == (0, 1, 7)
+
+
+def test_renamed_kwargs_both_given_is_a_type_error_naming_both():
+    with pytest.raises(TypeError, match=r"both old= \(deprecated\) and new="):
+        _f(0, old=1, new=2)
+
+
+def test_renamed_kwargs_keeps_the_signature_and_docstring():
+    assert list(inspect.signature(_f).parameters) == ["x", "new", "newer"]
+    assert _f.__doc__ == "x, new, newer."
+    assert _f.__name__ == "_f"
+
+
+_PAPER = jf.BeltOscillator.paper_example(D=0.04)
+
+
+@pytest.mark.parametrize(
+    "fn, old, new",
+    [
+        (jf.find_limit_cycles, "amplitudes", "amplitude_range"),
+        (jf.numerical_bifurcation_diagram, "amplitudes", "amplitude_range"),
+    ],
+    ids=lambda x: getattr(x, "__name__", x),
+)
+def test_renamed_keyword_of_the_api(fn, old, new):
+    assert new in inspect.signature(fn).parameters
+    assert old not in inspect.signature(fn).parameters
+    args = (_PAPER,) if fn is jf.find_limit_cycles else (_PAPER, "D", (0.03, 0.05))
+    with pytest.raises(TypeError, match=f"both {old}= .* and {new}="):
+        fn(*args, **{old: (0.1, 0.5), new: (0.1, 0.5)})
+
+
+def test_find_limit_cycles_old_keyword_reaches_the_new_one():
+    # an invalid range passed by the old name is rejected under the new name, after a warning
+    with pytest.warns(DeprecationWarning, match="amplitudes="):
+        with pytest.raises(ValueError, match=r"amplitude_range\[0\]"):
+            jf.find_limit_cycles(_PAPER, amplitudes=(0.0, 0.5))
+    with pytest.raises(ValueError, match=r"amplitude_range\[0\]"):
+        jf.find_limit_cycles(_PAPER, amplitude_range=(0.0, 0.5))
+
+
+# --------------------------------------------------------------------------- law_type
+@pytest.mark.parametrize(
+    "name, cls",
+    [
+        ("exponential", jf.ExponentialDecay),
+        ("ExponentialDecay", jf.ExponentialDecay),
+        ("rational", jf.RationalDecay),
+        ("cubic", jf.Cubic),
+        ("Popp-Stelter", jf.PoppStelter),
+        ("popp_stelter", jf.PoppStelter),
+        ("stribeck", jf.Stribeck),
+    ],
+)
+def test_law_type(name, cls):
+    assert jf.law_type(name) is cls
+    params = {k: 0.1 for k in cls.parameter_names}
+    assert type(jf.law_from_name(name, **params)) is cls
+
+
+def test_law_type_unknown_name():
+    with pytest.raises(ValueError, match="unknown friction law 'nope'.*'exponential'"):
+        jf.law_type("nope")
+
+
+def test_every_shipped_law_has_a_name():
+    named = {
+        jf.law_type(n) for n in ("exponential", "rational", "cubic", "popp-stelter", "stribeck")
+    }
+    # Tabulated is built from data, not from a name and parameters
+    assert named == set(jf.all_law_types()) - {jf.Tabulated}
+
+
+# --------------------------------------------------------------------------- public API
+def _public(module):
+    return sorted(n for n in dir(module) if not n.startswith("_"))
+
+
+# integer codes without a docstring of their own; they become enumeration members (issue 16)
+_CODES = {
+    "CENTER", "S_U", "S_X", "STABLE_FOCUS", "STABLE_NODE", "U_S", "U_X", "UNSTABLE_FOCUS",
+    "UNSTABLE_NODE", "DIVERGED", "SLIDING_CYCLE", "STEADY_SLIDING", "STICK_SLIP", "UNRESOLVED",
+    "SLIP_BACKWARD", "SLIP_FORWARD", "STICK", "VALID", "TOUCHES_STICK", "OUTSIDE_STICK_SLIP",
+    "QUADRANT_LABELS",
+}  # fmt: skip
+_SUBMODULES = {"cli", "plot"}  # sub-packages, when imported
+
+
+@pytest.mark.parametrize("module", [jf, jp], ids=lambda m: m.__name__)
+def test_every_public_name_has_a_docstring(module):
+    missing = []
+    for name in _public(module):
+        obj = getattr(module, name)
+        if name in _SUBMODULES or name == "__version__":
+            continue
+        if inspect.isclass(obj) or inspect.isroutine(obj):
+            doc = obj.__dict__.get("__doc__") if inspect.isclass(obj) else obj.__doc__
+            if not (doc and doc.strip()):
+                missing.append(name)
+        elif inspect.ismodule(obj):
+            missing.append(f"{name} (a module re-exported by accident)")
+        elif name not in _CODES and not (type(obj).__doc__ and type(obj).__module__ != "builtins"):
+            missing.append(f"{name} (a constant without a documented type)")
+    assert not missing, missing
+
+
+@pytest.mark.parametrize("module", [jf, jp], ids=lambda m: m.__name__)
+def test_no_internal_name_is_public(module):
+    internal = {"rk_step", "init_lanes", "lane_step", "LaneState", "smooth_sign", "RK4", "DP5"}
+    internal |= {"student_t_quantile", "label_name", "run_lanes", "make_switch", "resume"}
+    assert not internal & set(_public(module))
+
+
+def _function_level_imports(tree):
+    """(line, module) of every import inside a function body that names jaxfric."""
+    out = []
+    for fn in ast.walk(tree):
+        if not isinstance(fn, ast.FunctionDef | ast.AsyncFunctionDef | ast.Lambda):
+            continue
+        for node in ast.walk(fn):
+            if isinstance(node, ast.ImportFrom):
+                mod = node.module or ""
+                if node.level > 0 or mod == "jaxfric" or mod.startswith("jaxfric."):
+                    out.append((node.lineno, "." * node.level + mod))
+            elif isinstance(node, ast.Import):
+                out += [
+                    (node.lineno, a.name)
+                    for a in node.names
+                    if a.name == "jaxfric" or a.name.startswith("jaxfric.")
+                ]
+    return out
+
+
+def test_function_level_import_scan_finds_one():
+    src = "def f():\n    from .. import x\n    import jaxfric.plot as jp\n    import os\n"
+    assert _function_level_imports(ast.parse(src)) == [(2, ".."), (3, "jaxfric.plot")]
+
+
+def test_no_function_level_imports_of_the_package():
+    found = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        tree = ast.parse(path.read_text(), filename=str(path))
+        found += [
+            f"{path.relative_to(ROOT)}:{line}: {mod}" for line, mod in _function_level_imports(tree)
+        ]
+    assert not found, found
+
+
+def test_no_guards_against_the_package_itself():
+    # the package's own modules are always there: no hasattr/getattr probes of jaxfric, and no
+    # `except ImportError` (the one allowed kind: optional third-party internals, in _cache)
+    probe = re.compile(r"\b(hasattr|getattr)\((jf|jp|jaxfric)\b")
+    found = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        text = path.read_text()
+        found += [f"{path.relative_to(ROOT)}: {m.group(0)}" for m in probe.finditer(text)]
+        if "except ImportError" in text and path.name != "_cache.py":
+            found.append(f"{path.relative_to(ROOT)}: except ImportError")
+    assert not found, found
+
+
+_OLD_USES = re.compile(
+    r"\b(jf|jaxfric)\.(bifurcation_diagram|BifurcationDiagram|SlidingCycle|StickSlipOrbit|rk_step"
+    r"|init_lanes|lane_step|LaneState|smooth_sign|RK4|DP5|student_t_quantile|label_name)\b"
+    r"|\b(jp|jplot)\.(bifurcation_diagram|phase_portrait|time_series|friction_plane_section_figure"
+    r"|portrait_section_figure)\b"
+    r"|find_limit_cycles\([^)]*\bamplitudes="
+)
+
+
+def test_package_examples_and_docs_use_the_new_names():
+    paths = [
+        *PACKAGE.rglob("*.py"),
+        *(ROOT / "examples").glob("*.py"),
+        *(ROOT / "docs").rglob("*.md"),
+    ]
+    paths.append(ROOT / "README.md")
+    found = []
+    for path in sorted(paths):
+        if path.name in ("__init__.py",) and path.parent.name in ("jaxfric", "plot"):
+            continue  # the alias tables themselves
+        for k, line in enumerate(path.read_text().splitlines(), 1):
+            if _OLD_USES.search(line):
+                found.append(f"{path.relative_to(ROOT)}:{k}: {line.strip()}")
+    assert not found, found
