@@ -88,7 +88,7 @@ def test_one_set_of_orbit_result_types(belt_att):
     np.testing.assert_allclose(c.orbit[0], [xs + c.section_amplitude, 0.0])
     np.testing.assert_allclose(c.orbit[-1], [xs + c.section_amplitude, 0.0], atol=1e-6)
     ss = att.stick_slip
-    assert ss.fate == jf.STICK_SLIP and ss.return_xi == ss.stick_position
+    assert ss.fate == jf.STICK_SLIP
     np.testing.assert_allclose(ss.orbit[-1], np.asarray(osc.stick_exit_state()))
     assert ss.period == pytest.approx(ss.slip_time + ss.stick_time, abs=1e-14)
     # the orbits' own results have no basin fields

@@ -1,6 +1,7 @@
 """One vocabulary: deprecated aliases, renamed keywords, the public API and its imports."""
 
 import ast
+import dataclasses
 import inspect
 import pathlib
 import re
@@ -77,6 +78,18 @@ def test_deprecated_module_attribute_points_to_the_caller():
     assert rec[0].filename == __file__
 
 
+def test_deprecated_field_names():
+    fields = {f.name: 0.0 for f in dataclasses.fields(jf.StickSlipCycle)}
+    ss = jf.StickSlipCycle(**{**fields, "stick_position": 0.25})
+    with pytest.warns(DeprecationWarning, match="return_xi is deprecated; use .*stick_position"):
+        assert ss.return_xi == 0.25
+
+    fields = {f.name: 0.0 for f in dataclasses.fields(jf.Attractors)}
+    att = jf.Attractors(**{**fields, "max_time": 123.0})
+    with pytest.warns(DeprecationWarning, match="Attractors.t_max is deprecated; use .*max_time"):
+        assert att.t_max == 123.0
+
+
 # --------------------------------------------------------------------------- renamed keywords
 @renamed_kwargs(old="new", older="newer")
 def _f(x, *, new=1, newer=2):
@@ -128,6 +141,16 @@ def test_find_limit_cycles_old_keyword_reaches_the_new_one():
             jf.find_limit_cycles(_PAPER, amplitudes=(0.0, 0.5))
     with pytest.raises(ValueError, match=r"amplitude_range\[0\]"):
         jf.find_limit_cycles(_PAPER, amplitude_range=(0.0, 0.5))
+
+
+def test_find_attractors_max_time():
+    assert "max_time" in inspect.signature(jf.find_attractors).parameters
+    with pytest.raises(TypeError, match="both t_max= .* and max_time="):
+        jf.find_attractors(_PAPER, t_max=10.0, max_time=10.0)
+    # the old keyword reaches the function (which then rejects the bad method)
+    with pytest.warns(DeprecationWarning, match=r"find_attractors\(t_max=\)"):
+        with pytest.raises(ValueError, match="method must be"):
+            jf.find_attractors(_PAPER, t_max=10.0, method="nope")
 
 
 # --------------------------------------------------------------------------- law_type

@@ -11,8 +11,6 @@ from ._attractors import (
     clear_attractor_memo as clear_attractor_memo,
     find_attractors as find_attractors,
     return_map_numeric as return_map_numeric,
-    SlidingCycle as SlidingCycle,
-    StickSlipOrbit as StickSlipOrbit,
 )
 from ._codes import (
     DIVERGED as DIVERGED,

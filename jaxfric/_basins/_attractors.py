@@ -35,6 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._checks import is_concrete
+from .._deprecated import renamed_kwargs, warn_deprecated
 from .._integrate import (
     _C_REVERSE,
     _cast_osc,
@@ -52,10 +53,6 @@ from .._oscillator import BeltOscillator
 from ._classify import label_states, MAX_CYCLES, Tables
 from ._codes import _CONTINUE, SLIDING_CYCLE, STEADY_SLIDING, STICK_SLIP
 
-
-# deprecated aliases: the attractors use the orbit result types of the orbits package
-SlidingCycle = LimitCycle
-StickSlipOrbit = StickSlipCycle
 
 # ----------------------------------------------------------------------------- section kernel
 _RUN, _SECTION, _REVERSED, _TIMEOUT, _STUCK = 0, 1, 2, 3, 4
@@ -214,21 +211,28 @@ class Attractors(eqx.Module):
     - `a_stick`: largest section amplitude whose orbit stays in forward slip for one revolution.
     - `interval_bounds`, `interval_labels`: the fast path's table (label -2 = keep integrating).
     - `fp_tol`, `cycle_tol`: convergence tolerances of the brute-force classifier.
-    - `dt`, `t_max`: step and horizon of the lane kernel.
+    - `dt`, `max_time`: step and horizon of the lane kernel (`t_max` is the deprecated name
+      of `max_time`).
     """
 
     steady_state: np.ndarray
     steady_stable: bool
     cycles: tuple
-    stick_slip: StickSlipOrbit
+    stick_slip: StickSlipCycle
     a_stick: float
     interval_bounds: np.ndarray
     interval_labels: np.ndarray
     fp_tol: float
     cycle_tol: np.ndarray
     dt: float
-    t_max: float
+    max_time: float
     method: str
+
+    @property
+    def t_max(self) -> float:
+        """Deprecated name of `max_time`."""
+        warn_deprecated("Attractors.t_max is deprecated; use Attractors.max_time")
+        return self.max_time
 
     @property
     def stable_cycles(self) -> tuple:
@@ -255,7 +259,7 @@ class Attractors(eqx.Module):
         il[: nb + 1] = self.interval_labels
         return Tables(
             dt=jnp.asarray(self.dt, dtype),
-            t_max=jnp.asarray(self.t_max, dtype),
+            t_max=jnp.asarray(self.max_time, dtype),
             r_max=jnp.asarray(1e8, dtype),
             fp_stable=jnp.asarray(self.steady_stable),
             fp_tol=jnp.asarray(self.fp_tol, dtype),
@@ -301,7 +305,7 @@ def _residual_map(osc, dt):
     return F
 
 
-def _memo_key(osc, method, dt, t_max, n_scan, cycles, cycle_search):
+def _memo_key(osc, method, dt, max_time, n_scan, cycles, cycle_search):
     leaves, treedef = jax.tree.flatten(osc.law)
     vals = [osc.D, osc.V0, *leaves]
     if not all(is_concrete(x) for x in vals):
@@ -313,7 +317,7 @@ def _memo_key(osc, method, dt, t_max, n_scan, cycles, cycle_search):
         tuple((a.dtype.str, a.shape, a.tobytes()) for a in arr),
         method,
         float(dt),
-        float(t_max),
+        float(max_time),
         int(n_scan),
         cyc,
         cycle_search,
@@ -329,12 +333,13 @@ def clear_attractor_memo() -> None:
     _MEMO.clear()
 
 
+@renamed_kwargs(t_max="max_time")
 def find_attractors(
     osc,
     *,
     method: str = "fast",
     dt: float = 0.05,
-    t_max: float = 20000.0,
+    max_time: float = 20000.0,
     n_scan: int = 256,
     cycles=None,
     cycle_search: str = "scan",
@@ -347,7 +352,8 @@ def find_attractors(
     - `osc`: a [`jaxfric.BeltOscillator`][] (concrete scalar parameters).
     - `method`: `"fast"` or `"brute"`: the classifier used for the stick-exit orbit's fate.
     - `dt`: RK4 step of the lane kernel (dimensionless time).
-    - `t_max`: time horizon of a trajectory (beyond it: `UNRESOLVED`).
+    - `max_time`: time horizon of a trajectory (beyond it: `UNRESOLVED`; `t_max=` is its
+      deprecated name).
     - `n_scan`: number of section amplitudes in the one vectorised scan for sign changes of
       $P(A) - A$ on $(10^{-3} A_\text{stick}, A_\text{stick})$ (geometric near 0, then even).
     - `cycles`: optional known cycle section amplitudes; each is re-polished (in a narrow
@@ -363,11 +369,11 @@ def find_attractors(
         raise ValueError(f"cycle_search must be 'orbits' or 'scan', got {cycle_search!r}")
     if method not in ("fast", "brute"):
         raise ValueError(f"method must be 'fast' or 'brute', got {method!r}")
-    key = _memo_key(osc, method, dt, t_max, n_scan, cycles, cycle_search) if memo else None
+    key = _memo_key(osc, method, dt, max_time, n_scan, cycles, cycle_search) if memo else None
     if key is not None and key in _MEMO:
         _MEMO.move_to_end(key)
         return _MEMO[key]
-    att = _find_attractors(osc, method, dt, t_max, n_scan, cycles, cycle_search)
+    att = _find_attractors(osc, method, dt, max_time, n_scan, cycles, cycle_search)
     if key is not None:
         _MEMO[key] = att
         while len(_MEMO) > _MEMO_SIZE:
@@ -375,7 +381,7 @@ def find_attractors(
     return att
 
 
-def _find_attractors(osc, method, dt, t_max, n_scan, cycles, cycle_search):
+def _find_attractors(osc, method, dt, max_time, n_scan, cycles, cycle_search):
     dtype = jnp.result_type(osc.D)
     xs = float(osc.steady_state())
     V0 = float(osc.V0)
@@ -479,7 +485,7 @@ def _find_attractors(osc, method, dt, t_max, n_scan, cycles, cycle_search):
             fp_tol=float(fp_tol),
             cycle_tol=ctol,
             dt=float(dt),
-            t_max=float(t_max),
+            max_time=float(max_time),
             method=method,
         )
 
@@ -491,7 +497,7 @@ def _find_attractors(osc, method, dt, t_max, n_scan, cycles, cycle_search):
     pre = make(pre_cycles, placeholder)
     fate = None
     if method == "fast":
-        fate = _exit_fate_fast(osc, dt, t_max, x_exit, V0, xs, a_stick, roots, il)
+        fate = _exit_fate_fast(osc, dt, max_time, x_exit, V0, xs, a_stick, roots, il)
     if fate is None:
         # the labeller itself (brute method, or a case the section walk does not decide)
         tb = pre.tables(osc)
@@ -603,14 +609,14 @@ def _stick_slip_result(osc, tr, exists, fate, x_exit, V0):
 _FATE_STEPS = 16
 
 
-def _exit_fate_fast(osc, dt, t_max, x_exit, V0, xs, a_stick, roots, il):
+def _exit_fate_fast(osc, dt, max_time, x_exit, V0, xs, a_stick, roots, il):
     """The fast labeller's label of the stick-exit orbit, by following it from section to
     section: a stick gives `STICK_SLIP`, a landing below $A_\text{stick}$ the interval
     table's label (unless it says keep integrating). `None` if undecided after a few
     revolutions, on a reversal or at the horizon (the caller then runs the labeller)."""
     xi, v, t = x_exit, V0, 0.0
     for _ in range(_FATE_STEPS):
-        r = _run(osc, [xi], [v], dt=dt, t_cap=t_max - t)
+        r = _run(osc, [xi], [v], dt=dt, t_cap=max_time - t)
         st = r["status"][0]
         if st == _STUCK:
             return STICK_SLIP

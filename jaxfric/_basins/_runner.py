@@ -508,8 +508,8 @@ def basins(
     t_start = time.perf_counter()
     spec = _Spec(osc, grid_or_samples, coordinates)
     if attractors is None:
-        attractors = find_attractors(osc, method=method, dt=dt, t_max=t_max, cycles=cycles)
-    elif abs(attractors.dt - dt) > 0 or attractors.t_max != t_max:
+        attractors = find_attractors(osc, method=method, dt=dt, max_time=t_max, cycles=cycles)
+    elif abs(attractors.dt - dt) > 0 or attractors.max_time != t_max:
         raise ValueError("attractors were computed with another dt/t_max than this call")
     t_att = time.perf_counter() - t_start
     tb = attractors.tables(osc)

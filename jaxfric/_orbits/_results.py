@@ -7,6 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
+from .._deprecated import warn_deprecated
+
 
 # ----------------------------------------------------------------------------- result codes
 class ORBIT_RESULTS:
@@ -163,8 +165,8 @@ class StickSlipCycle(eqx.Module):
 
     @property
     def return_xi(self) -> Array:
-        """Where the orbit sticks again (`stick_position`; the name of the old
-        `StickSlipOrbit`)."""
+        """Deprecated name of `stick_position` (of the old `StickSlipOrbit`)."""
+        warn_deprecated("StickSlipCycle.return_xi is deprecated; use StickSlipCycle.stick_position")
         return self.stick_position
 
 
