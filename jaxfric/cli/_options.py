@@ -246,17 +246,6 @@ def _flag_layer(args) -> dict:
     return layer
 
 
-def has_spec(args) -> bool:
-    """Whether any specification flag was given."""
-    if getattr(args, "preset", None) or getattr(args, "config", None):
-        return True
-    if getattr(args, "old_preset", None) or getattr(args, "old_example", None):
-        return True
-    if any(getattr(args, k, None) is not None for k in UNITS):
-        return True
-    return bool(getattr(args, "law_param", None)) or getattr(args, "law", None) is not None
-
-
 def resolve(
     args,
     *,
