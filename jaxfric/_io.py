@@ -329,7 +329,7 @@ def fit_dataset(fit, w=None, mu=None, *, speed_unit="m/s", **prov):
         dof=int(np.asarray(fit.dof)),
         n_points=int(np.asarray(fit.n_points)),
         condition_number=_f(fit.condition_number),
-        success=int(bool(fit.success)),
+        success=int(bool(np.all(np.asarray(fit.success)))),
     )
     for k, v in law.parameters().items():
         attrs[f"law_{k}"] = _f(v)
