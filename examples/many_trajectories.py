@@ -36,7 +36,7 @@ t1, dt = 40.0, 0.05  # RK4 step; dt = 0.0125 changes first-stick times by ~1e-7 
 xg, vg = jf.basin_grid(osc, (n, n))
 y0 = jnp.stack(jnp.meshgrid(xg, vg, indexing="xy"), axis=-1)  # (n_v, n_x, 2)
 max_steps = 2 * round(t1 / dt) + 1024  # fixed, so that the warm-up call shares the compilation
-kw = dict(dt=dt, switch="exact", max_steps=max_steps)
+kw = dict(dt=dt, switch="exact", max_steps=max_steps, throw=False)  # failures counted below
 print(f"{y0.shape[0] * y0.shape[1]} initial states, t1 = {t1:g}, dt = {dt:g} "
       f"({len(jax.devices())} device(s): {jax.devices()[0].platform})")
 

@@ -6,7 +6,8 @@ Every renamed or privatised name keeps working for one release with a `Deprecati
   names cost nothing at import and are absent from `dir()` and the API reference);
 - old keyword arguments through the decorator `renamed_kwargs(old="new")` (both given: a
   `TypeError` naming both);
-- old values of a keyword (a solver name, a device count, ...) through `warn_deprecated`.
+- old values of a keyword (a solver name, a device count, ...) through `warn_deprecated`;
+- a default that changes (`simulate(throw=)`) through `warn_default_change`.
 """
 
 from __future__ import annotations
@@ -23,6 +24,14 @@ REMOVED_IN = "0.3"
 def warn_deprecated(message: str, *, stacklevel: int = 3) -> None:
     """Emit the `DeprecationWarning` `message (removed in 0.3)`."""
     warnings.warn(f"{message} (removed in {REMOVED_IN})", DeprecationWarning, stacklevel=stacklevel)
+
+
+def warn_default_change(message: str, *, stacklevel: int = 3) -> None:
+    """Emit the `FutureWarning` `message` for a default that changes in 0.3 (shown to end users,
+    unlike a `DeprecationWarning`, because it is about results, not names)."""
+    warnings.warn(
+        f"{message} (the default changes in {REMOVED_IN})", FutureWarning, stacklevel=stacklevel
+    )
 
 
 def module_getattr(module: str, aliases: dict[str, tuple[Any, str]]) -> Callable[[str], Any]:

@@ -165,7 +165,7 @@ def basin_map_dataset(bm, **prov):
         stick_slip_period=_f(att.stick_slip.period),
         n_states=int(np.asarray(bm.labels).size),
         dt=_f(bm.info.get("dt", np.nan)),
-        t_max=_f(bm.info.get("t_max", np.nan)),
+        max_time=_f(bm.info.get("max_time", bm.info.get("t_max", np.nan))),
     )
     ds.attrs.update(attrs)
     return ds

@@ -4,6 +4,7 @@ checkpoint/resume, output format (float64)."""
 import json
 import os
 
+import jax
 import numpy as np
 import pytest
 
@@ -121,7 +122,7 @@ def test_fast_equals_brute_force_on_grid(case, request):
 
 def test_fractions_samples_and_stderr(paper04):
     osc, att = paper04
-    s = jf.UniformSamples(n=400, x_range=(0.0, 0.55), v_range=(-0.3, 0.3), seed=3)
+    s = jf.UniformSamples(n=400, x_range=(0.0, 0.55), v_range=(-0.3, 0.3), key=jax.random.key(3))
     bm = jf.basins(osc, s, attractors=att)
     fr = bm.fractions
     assert sum(fr.values()) == pytest.approx(1.0, abs=1e-12)

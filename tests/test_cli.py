@@ -15,6 +15,7 @@ import subprocess
 import sys
 import textwrap
 
+import jax
 import numpy as np
 import pytest
 
@@ -330,7 +331,7 @@ def test_basins_user_toml_physical_ranges_and_samples(tmp_path, capsys):
     capsys.readouterr()
     xg, vg = jf.basin_grid(osc, (2, 2))
     ref = jf.basins(osc, jf.UniformSamples(n=40, x_range=(xg[0], xg[-1]),
-                                           v_range=(vg[0], vg[-1]), seed=3))
+                                           v_range=(vg[0], vg[-1]), key=jax.random.key(3)))
     got = jf.open_result(out2 / "basins.nc")
     np.testing.assert_array_equal(got["labels"].values, ref.labels)
     assert got["labels"].dims == ("sample",)

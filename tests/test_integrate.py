@@ -124,7 +124,7 @@ def test_against_event_driven_reference(D):
     y0[-1, 1] = p["V0"]  # exactly at w = 0, inside the stick band
     t_save = np.array([0.0, 1.3, 57.25, 150.0, 300.0])
     sol = jf.simulate(osc, jnp.asarray(y0), 300.0, saveat=jf.SaveAt(ts=jnp.asarray(t_save)))
-    sol5 = jf.simulate(osc, jnp.asarray(y0), 300.0, solver="dp5")
+    sol5 = jf.simulate(osc, jnp.asarray(y0), 300.0, solver="dopri5")
     assert np.all(np.asarray(sol.result) == jf.RESULTS.success)
     total_sticks = 0
     for i in range(len(y0)):
@@ -189,7 +189,7 @@ def test_several_events_in_one_step():
     dts = [0.5, 0.25, 0.125]
     errs = []
     for dt in dts:
-        sol = jf.simulate(osc, jnp.asarray(y0), 20.0, dt=dt, solver="dp5")
+        sol = jf.simulate(osc, jnp.asarray(y0), 20.0, dt=dt, solver="dopri5")
         e = 0.0
         for i in range(2):
             y_ref, _, ns, _ = reference(p["D"], p["V0"], p["law"], y0[i], 20.0)
@@ -203,7 +203,7 @@ def test_several_events_in_one_step():
 # ---------------------------------------------------------------------- convergence order
 @pytest.mark.parametrize(
     "solver, order, dts",
-    [("rk4", 4, [0.2, 0.1, 0.05, 0.025]), ("dp5", 5, [0.4, 0.2, 0.1, 0.05])],
+    [("rk4", 4, [0.2, 0.1, 0.05, 0.025]), ("dopri5", 5, [0.4, 0.2, 0.1, 0.05])],
 )
 def test_order_across_switches(solver, order, dts):
     p = paper_params(0.03)
@@ -240,11 +240,11 @@ def test_smooth_converges_to_exact():
     osc = paper_osc(0.03)
     y0 = jnp.array([[-0.5, 1.5], [-0.2, 0.0]])
     t1 = 15.0
-    ex = jf.simulate(osc, y0, t1, dt=0.002, solver="dp5")
+    ex = jf.simulate(osc, y0, t1, dt=0.002, solver="dopri5")
     errs = []
     epss = [4e-2, 1e-2, 2.5e-3]
     for eps in epss:
-        sm = jf.simulate(osc, y0, t1, dt=eps / 10, switch="smooth", eps=eps, solver="dp5")
+        sm = jf.simulate(osc, y0, t1, dt=eps / 10, switch="smooth", eps=eps, solver="dopri5")
         errs.append(float(jnp.abs(sm.y1 - ex.y1).max()))
     assert errs[0] > errs[1] > errs[2]
     assert errs[-1] < 1e-2
@@ -274,7 +274,7 @@ def test_gradients_vs_central_differences(switch):
     weights = jnp.array([[1.0, 0.3], [-0.7, 0.5]])
 
     def f(p):
-        sol = jf.simulate(_build(p), p["y0"], t1, solver="dp5", **kw)
+        sol = jf.simulate(_build(p), p["y0"], t1, solver="dopri5", **kw)
         return (
             jnp.sum(weights * sol.y1) + 0.1 * jnp.sum(sol.first_stick_time * jnp.array([1.0, 0.5]))
             if switch == "exact"
@@ -283,7 +283,7 @@ def test_gradients_vs_central_differences(switch):
 
     p0 = _params(osc, y0)
     if switch == "exact":
-        sol = jf.simulate(osc, y0, t1, solver="dp5")
+        sol = jf.simulate(osc, y0, t1, solver="dopri5")
         assert np.all(np.asarray(sol.n_sticks) >= 1)
     grads = jax.grad(f)(p0)
     for name in ("D", "V0", "mu_inf", "dmu", "alpha"):
@@ -306,9 +306,9 @@ def test_jacobian_after_stick_is_rank_one_along_the_flow():
     ts = jnp.array([7.8, 11.0])  # while sticking, and after the first stick phase
 
     def ys(y0):
-        return jf.simulate(osc, y0, 11.0, solver="dp5", saveat=jf.SaveAt(ts=ts)).ys
+        return jf.simulate(osc, y0, 11.0, solver="dopri5", saveat=jf.SaveAt(ts=ts)).ys
 
-    sol = jf.simulate(osc, y0, 11.0, solver="dp5", saveat=jf.SaveAt(ts=ts))
+    sol = jf.simulate(osc, y0, 11.0, solver="dopri5", saveat=jf.SaveAt(ts=ts))
     assert int(sol.modes[0]) == jf.STICK and int(sol.modes[1]) == jf.SLIP_FORWARD
     J = np.asarray(jax.jacrev(ys)(y0))  # (2 times, 2 state, 2 y0)
     # while sticking: d v / d y0 = 0 exactly, d xi / d y0 != 0 (time shift of the stick entry)
@@ -379,9 +379,9 @@ def test_two_devices_equal_one():
         osc = jf.BeltOscillator.paper_example(D=0.03)
         rng = np.random.default_rng(1)
         y0 = jnp.asarray(np.stack([rng.uniform(-1, 1, 9), rng.uniform(-0.5, 1.5, 9)], -1))
-        a = jf.simulate(osc, y0, 20.0, devices=1)
-        b = jf.simulate(osc, y0, 20.0, devices=2)
-        c = jf.simulate(osc, y0, 20.0, devices=2, chunk_size=4)
+        a = jf.simulate(osc, y0, 20.0, devices=jax.local_devices()[:1])
+        b = jf.simulate(osc, y0, 20.0, devices=jax.local_devices())
+        c = jf.simulate(osc, y0, 20.0, devices=jax.local_devices(), chunk_size=4)
         for x, y in ((a, b), (a, c)):
             np.testing.assert_allclose(np.asarray(x.y1), np.asarray(y.y1), rtol=1e-13, atol=1e-13)
             np.testing.assert_array_equal(np.asarray(x.n_sticks), np.asarray(y.n_sticks))
@@ -460,7 +460,7 @@ def test_rk_step_local_order():
         f = lambda t, y: [y[1], -2 * p["D"] * y[1] - y[0] + p["law"](p["V0"] - y[1])]
         return solve_ivp(f, (0, h), [xi, v], method="DOP853", rtol=1e-13, atol=1e-15).y[:, -1]
 
-    for solver, order in (("rk4", 4), ("dp5", 5)):
+    for solver, order in (("rk4", 4), ("dopri5", 5)):
         errs = []
         hs = [0.4, 0.2, 0.1]
         for h in hs:
@@ -492,12 +492,12 @@ def test_lane_step_loop_matches_simulate():
 def test_result_codes_and_throw():
     osc = paper_osc(0.03)
     y0 = jnp.array([[0.3, 0.1], [-0.2, 0.0]])
-    sol = jf.simulate(osc, y0, 20.0, max_steps=50)
+    sol = jf.simulate(osc, y0, 20.0, max_steps=50, throw=False)
     assert np.all(np.asarray(sol.result) == jf.RESULTS.max_steps_reached)
     with pytest.raises(RuntimeError, match="max_steps"):
         jf.simulate(osc, y0, 20.0, max_steps=50, throw=True)
     # RK4 with dt = 3 is unstable for the oscillator: the state overflows to inf
-    bad = jf.simulate(osc, jnp.array([[10.0, 3.0]]), 9000.0, dt=3.0, switch="smooth", eps=0.1)
+    bad = jf.simulate(osc, jnp.array([[10.0, 3.0]]), 9000.0, dt=3.0, switch="smooth", eps=0.1, throw=False)
     assert int(bad.result[0]) == jf.RESULTS.nonfinite
     assert np.all(np.isfinite(np.asarray(bad.y1)))  # frozen at the last finite state
     assert jf.RESULTS.name(2) == "nonfinite"

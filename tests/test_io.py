@@ -7,6 +7,7 @@ import json
 import math
 import os
 
+import jax
 import numpy as np
 import pytest
 import xarray as xr
@@ -53,7 +54,7 @@ def test_basin_map_netcdf_round_trip_with_units_and_provenance(belt, tmp_path):
 
 def test_sampled_map_has_states_and_binomial_standard_errors(belt, tmp_path):
     osc, att = belt
-    s = jf.UniformSamples(n=60, x_range=(-2, 2), v_range=(0, 2), seed=1)
+    s = jf.UniformSamples(n=60, x_range=(-2, 2), v_range=(0, 2), key=jax.random.key(1))
     bm = jf.basins(osc, s, attractors=att)
     back = jf.open_result(jf.save_result(jf.to_dataset(bm), tmp_path / "s.nc"))
     assert back["labels"].dims == ("sample",)

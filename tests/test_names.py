@@ -7,6 +7,8 @@ import pathlib
 import re
 import warnings
 
+import jax
+import numpy as np
 import pytest
 
 import jaxfric as jf
@@ -151,6 +153,104 @@ def test_find_attractors_max_time():
     with pytest.warns(DeprecationWarning, match=r"find_attractors\(t_max=\)"):
         with pytest.raises(ValueError, match="method must be"):
             jf.find_attractors(_PAPER, t_max=10.0, method="nope")
+
+
+def test_basins_max_time_chunk_size_devices():
+    sig = inspect.signature(jf.basins).parameters
+    assert "max_time" in sig and sig["chunk_size"].default is None
+    assert sig["devices"].default is None
+    grid = jf.basin_grid(_PAPER, (2, 2))
+    with pytest.raises(TypeError, match="both t_max= .* and max_time="):
+        jf.basins(_PAPER, grid, t_max=10.0, max_time=10.0)
+    with pytest.warns(DeprecationWarning, match=r"basins\(t_max=\)"):
+        with pytest.raises(ValueError, match="max_time must be a positive finite number"):
+            jf.basins(_PAPER, grid, t_max=-1.0)
+    with pytest.raises(ValueError, match="devices must be a non-empty sequence"):
+        jf.basins(_PAPER, grid, devices=[])
+
+
+def test_uniform_samples_key():
+    box = dict(n=70000, x_range=(-1.0, 1.0), v_range=(0.0, 2.0))
+    s = jf.UniformSamples(**box, key=jax.random.key(3))
+    # the documented rule: blocks of 65536 from numpy.random.default_rng([seed, block])
+    u = np.concatenate([np.random.default_rng([3, b]).random((65536, 2)) for b in (0, 1)])
+    ref = np.stack([-1.0 + 2.0 * u[:, 0], 2.0 * u[:, 1]], -1)[: box["n"]]
+    np.testing.assert_array_equal(s.states(0, box["n"]), ref)
+    np.testing.assert_array_equal(s.states(65530, 65540), ref[65530:65540])
+    with pytest.warns(DeprecationWarning, match=r"UniformSamples\(seed=<int>\) is deprecated"):
+        old = jf.UniformSamples(**box, seed=3)
+    np.testing.assert_array_equal(old.states(0, 100), ref[:100])
+    with pytest.warns(DeprecationWarning, match="UniformSamples.seed is deprecated"):
+        assert old.seed == 3
+    with pytest.raises(TypeError, match="both seed= .* and key="):
+        jf.UniformSamples(**box, seed=3, key=jax.random.key(3))
+    # default key: jax.random.key(0), the old default seed 0
+    np.testing.assert_array_equal(
+        jf.UniformSamples(**box).states(0, 10),
+        jf.UniformSamples(**box, key=jax.random.key(0)).states(0, 10),
+    )
+    # a split key gives other samples
+    k1, _ = jax.random.split(jax.random.key(3))
+    assert not np.array_equal(jf.UniformSamples(**box, key=k1).states(0, 10), ref[:10])
+
+
+# --------------------------------------------------------------------------- simulate
+_Y0 = np.array([[0.3, 0.0], [0.35, 0.1]])
+
+
+def _sim(**kw):
+    return jf.simulate(_PAPER, _Y0, 5.0, dt=0.05, **kw)
+
+
+@pytest.mark.parametrize("old, new", [("dp5", "dopri5"), ("dop853", "dopri8")])
+def test_old_solver_names_warn_and_give_the_same_tableau(old, new):
+    with pytest.warns(
+        DeprecationWarning, match=f'solver="{old}" is deprecated; use solver="{new}"'
+    ):
+        tab = _integrate.get_solver(old)
+    assert tab is _integrate.get_solver(new) and tab.name == new
+    with pytest.warns(DeprecationWarning, match=f'solver="{old}"'):
+        a = _sim(solver=old)
+    np.testing.assert_array_equal(a.y1, _sim(solver=new).y1)
+
+
+def test_solver_names_are_diffrax_names():
+    assert set(_integrate.SOLVERS) == {"rk4", "dopri5", "dopri8", "tsit5"}
+    with pytest.raises(
+        ValueError, match="solver must be one of 'rk4', 'dopri5', 'dopri8', 'tsit5'"
+    ):
+        _sim(solver="euler")
+    # orbits take the accurate ones under the same names
+    with pytest.raises(ValueError, match="solver must be one of 'dopri8', 'dopri5', 'tsit5'"):
+        jf.limit_cycle(_PAPER, 0.2, solver="rk4")
+
+
+def test_devices_is_a_sequence_of_devices():
+    ref = _sim()
+    np.testing.assert_array_equal(_sim(devices=jax.local_devices()).y1, ref.y1)
+    np.testing.assert_array_equal(_sim(devices=jax.local_devices()[:1]).y1, ref.y1)
+    with pytest.warns(DeprecationWarning, match=r"simulate\(devices=<int>\) is deprecated"):
+        np.testing.assert_array_equal(_sim(devices=1).y1, ref.y1)
+    with pytest.raises(ValueError, match="devices must be a sequence of jax devices"):
+        _sim(devices=0)
+    with pytest.raises(ValueError, match="devices must be a non-empty sequence of jax devices"):
+        _sim(devices=["cpu"])
+
+
+def test_throw_default_warns_when_a_trajectory_failed():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ok = _sim()  # nothing failed: silent
+    assert bool(np.all(ok.success))
+    with pytest.warns(FutureWarning, match=r"2 trajectory\(ies\) failed.*throw=False"):
+        bad = _sim(max_steps=4)
+    assert not bool(np.any(bad.success))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        quiet = _sim(max_steps=4, throw=False)
+    np.testing.assert_array_equal(quiet.y1, bad.y1)
+    with pytest.raises(RuntimeError, match="2 trajectory"):
+        _sim(max_steps=4, throw=True)
 
 
 # --------------------------------------------------------------------------- law_type

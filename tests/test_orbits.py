@@ -343,10 +343,10 @@ def test_stick_slip_cycle_vs_simulate():
     ss = jf.stick_slip_cycle(osc)
     ye = osc.stick_exit_state()
     for k in (1, 5):
-        sol = jf.simulate(osc, ye, k * float(ss.period), dt=0.01, solver="dp5")
+        sol = jf.simulate(osc, ye, k * float(ss.period), dt=0.01, solver="dopri5")
         np.testing.assert_allclose(np.asarray(sol.y1), np.asarray(ye), rtol=0, atol=1e-9)
     # and it is not periodic with a slightly different period
-    sol = jf.simulate(osc, ye, float(ss.period) * (1 + 1e-3), dt=0.01, solver="dp5")
+    sol = jf.simulate(osc, ye, float(ss.period) * (1 + 1e-3), dt=0.01, solver="dopri5")
     assert np.max(np.abs(np.asarray(sol.y1) - np.asarray(ye))) > 1e-5
 
 
@@ -430,11 +430,11 @@ def test_return_map_is_the_cores_section_crossing():
     xs = osc.steady_state()
     A = jnp.asarray(AS)
     rm = jf.return_map(osc, A)
-    for solver, dt, tol in (("dop853", 0.05, 1e-12), ("rk4", 0.05, 1e-14)):
+    for solver, dt, tol in (("dopri8", 0.05, 1e-12), ("rk4", 0.05, 1e-14)):
         st = core.init_lanes(osc, xs + A, jnp.zeros_like(A))
         st = core.run_lanes(osc, st, 1e3, dt=dt, solver=solver, stop_at_section=True)
         assert np.all(np.asarray(st.stop) == core.STOP_SECTION)
-        if solver == "dop853":
+        if solver == "dopri8":
             np.testing.assert_allclose(np.asarray(st.xi - xs), np.asarray(rm.image), atol=tol)
             np.testing.assert_allclose(np.asarray(st.t), np.asarray(rm.period), atol=tol)
         else:

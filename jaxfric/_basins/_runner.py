@@ -30,6 +30,7 @@ import os
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 
 import equinox as eqx
 import jax
@@ -37,6 +38,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
+from .._deprecated import renamed_kwargs, warn_deprecated
+from .._integrate import DEFAULT_CHUNK_SIZE, resolve_devices
 from . import _checkpoint
 from ._attractors import Attractors, find_attractors
 from ._classify import label_states
@@ -49,29 +52,55 @@ _SAMPLE_BLOCK = 65536
 
 # ----------------------------------------------------------------------------- inputs
 class UniformSamples(eqx.Module):
-    r"""Uniform random initial states in a box, reproducible from a seed.
+    r"""Uniform random initial states in a box, reproducible from a JAX random key.
 
-    Sample `k` depends only on `(seed, k)` (blocks of 65536 from `numpy.random.default_rng([seed,
-    block])`), so any chunking gives the same states.
+    Sample `k` depends only on `(key, k)` (blocks of 65536 from `numpy.random.default_rng([K,
+    block])`, `K` the key's data as one integer: `jax.random.key(s)` gives `K = s`), so any
+    chunking gives the same states.
 
     **Arguments:**
 
     - `n`: number of samples (> 0).
     - `x_range`: `(lo, hi)` of the position ($\xi$, or $x$ in m with `coordinates="physical"`).
     - `v_range`: `(lo, hi)` of the velocity ($\xi'$, or $\dot x$ in m/s).
-    - `seed`: integer seed.
+    - `key`: a JAX PRNG key (`jax.random.key(0)` by default). `seed=<int>` is the deprecated
+      form of `key=jax.random.key(seed)`.
     """
 
     n: int = eqx.field(static=True)
     x_range: tuple = eqx.field(static=True)
     v_range: tuple = eqx.field(static=True)
-    seed: int = eqx.field(static=True, default=0)
+    key: jax.Array
 
-    def __init__(self, n, x_range, v_range, seed=0):
+    def __init__(self, n, x_range, v_range, key=None, *, seed=None):
+        if seed is not None or isinstance(key, int | np.integer):
+            if seed is not None and key is not None:
+                raise TypeError("UniformSamples() got both seed= (deprecated) and key=; pass only key=")
+            seed = key if seed is None else seed
+            warn_deprecated(
+                "UniformSamples(seed=<int>) is deprecated; use UniformSamples(key=jax.random.key(seed))"
+            )
+            key = jax.random.key(int(seed))
         self.n = int(n)
         self.x_range = tuple(float(x) for x in x_range)
         self.v_range = tuple(float(x) for x in v_range)
-        self.seed = int(seed)
+        self.key = jax.random.key(0) if key is None else key
+
+    @property
+    def entropy(self) -> int:
+        """The key's data as one integer (the numpy seed of the sample blocks)."""
+        k = self.key
+        words = jax.random.key_data(k) if jnp.issubdtype(k.dtype, jax.dtypes.prng_key) else k
+        out = 0
+        for w in np.asarray(words, np.uint32).ravel():
+            out = (out << 32) | int(w)
+        return out
+
+    @property
+    def seed(self) -> int:
+        """Deprecated: the key's data as one integer (`entropy`)."""
+        warn_deprecated("UniformSamples.seed is deprecated; use UniformSamples.key")
+        return self.entropy
 
     def __check_init__(self):
         if int(self.n) <= 0:
@@ -85,7 +114,7 @@ class UniformSamples(eqx.Module):
         out = []
         b0, b1 = start // _SAMPLE_BLOCK, (stop - 1) // _SAMPLE_BLOCK
         for b in range(b0, b1 + 1):
-            rng = np.random.default_rng([int(self.seed), b])
+            rng = np.random.default_rng([self.entropy, b])
             u = rng.random((_SAMPLE_BLOCK, 2))
             lo = max(start, b * _SAMPLE_BLOCK) - b * _SAMPLE_BLOCK
             hi = min(stop, (b + 1) * _SAMPLE_BLOCK) - b * _SAMPLE_BLOCK
@@ -139,7 +168,7 @@ class _Spec:
             self.samples = g
             self.n = int(g.n)
             self.shape = (self.n,)
-            h = ["samples", g.n, list(g.x_range), list(g.v_range), g.seed]
+            h = ["samples", g.n, list(g.x_range), list(g.v_range), g.entropy]
         elif isinstance(g, tuple | list) and len(g) == 2 and np.ndim(g[0]) == 1:
             self.kind = "grid"
             xg = np.asarray(g[0], float)
@@ -434,6 +463,7 @@ class _Progress:
 
 
 # ----------------------------------------------------------------------------- entry
+@renamed_kwargs(t_max="max_time")
 def basins(
     osc,
     grid_or_samples,
@@ -441,17 +471,18 @@ def basins(
     method: str = "fast",
     coordinates: str = "dimensionless",
     dt: float = 0.05,
-    t_max: float = 20000.0,
-    chunk_size: int = 262144,
+    max_time: float = 20000.0,
+    chunk_size: int | None = None,
     lanes: int | None = None,
-    devices=None,
+    devices: Sequence[jax.Device] | None = None,
     checkpoint: str | os.PathLike | None = None,
     progress: bool | None = None,
     attractors: Attractors | None = None,
     cycles=None,
     on_chunk=None,
 ) -> BasinMap:
-    r"""Label initial states by the attractor they go to (THEORY.md section 7; DESIGN "Basins").
+    r"""Label initial states by the attractor they go to (exactly: every sticking trajectory
+    leaves stick at the same state, and the planar return map is monotone).
 
     **Arguments:**
 
@@ -464,13 +495,15 @@ def basins(
       or stuck). Both use the exact Filippov switch and give the same labels.
     - `coordinates`: `"dimensionless"` ($\xi$, $\xi'$) or `"physical"` ($x$ in m, $\dot x$ in
       m/s; needs an oscillator built with physical scales).
-    - `dt`: RK4 step (dimensionless time); `t_max`: horizon per trajectory, beyond it
-      `UNRESOLVED`.
-    - `chunk_size`: states per chunk (memory bound; results are written chunk by chunk).
+    - `dt`: RK4 step (dimensionless time); `max_time`: horizon per trajectory, beyond it
+      `UNRESOLVED` (`t_max=` is its deprecated name).
+    - `chunk_size`: states per chunk (default 65536, as in [`jaxfric.simulate`][]; memory
+      bound; results are written chunk by chunk).
     - `lanes`: lanes of the work queue per device (default: 4096, fewer for small chunks:
       about a quarter of the states per device, at least 256, a power of two). The labels do
       not depend on it.
-    - `devices`: devices to shard each chunk over (default: `jax.local_devices()`).
+    - `devices`: the devices to shard each chunk over, a sequence of `jax.Device` (default:
+      `jax.local_devices()`).
     - `checkpoint`: a directory for chunk files and the manifest; a second identical call
       resumes. Needed for, or shared by, several `jax.distributed` processes.
     - `progress`: stderr progress bar (default: when stderr is a terminal and there are several
@@ -492,7 +525,8 @@ def basins(
     """
     if method not in ("fast", "brute"):
         raise ValueError(f"method must be 'fast' or 'brute', got {method!r}")
-    for name, val in (("dt", dt), ("t_max", t_max)):
+    chunk_size = DEFAULT_CHUNK_SIZE if chunk_size is None else chunk_size
+    for name, val in (("dt", dt), ("max_time", max_time)):
         if not (np.isfinite(val) and val > 0):
             raise ValueError(f"{name} must be a positive finite number, got {val}")
     if int(chunk_size) < 1:
@@ -508,13 +542,13 @@ def basins(
     t_start = time.perf_counter()
     spec = _Spec(osc, grid_or_samples, coordinates)
     if attractors is None:
-        attractors = find_attractors(osc, method=method, dt=dt, max_time=t_max, cycles=cycles)
-    elif abs(attractors.dt - dt) > 0 or attractors.max_time != t_max:
-        raise ValueError("attractors were computed with another dt/t_max than this call")
+        attractors = find_attractors(osc, method=method, dt=dt, max_time=max_time, cycles=cycles)
+    elif abs(attractors.dt - dt) > 0 or attractors.max_time != max_time:
+        raise ValueError("attractors were computed with another dt/max_time than this call")
     t_att = time.perf_counter() - t_start
     tb = attractors.tables(osc)
 
-    devices = list(jax.local_devices() if devices is None else devices)
+    devices = list(resolve_devices(devices, "basins"))
     nd = len(devices)
     chunk_size = int(min(int(chunk_size), spec.n))
     # padded chunk length: a power of two (>= 512) times the device count, so that calls with
@@ -539,7 +573,7 @@ def basins(
         "states": json.dumps(spec.hash_items),
         "method": method,
         "dt": repr(float(dt)),
-        "t_max": repr(float(t_max)),
+        "t_max": repr(float(max_time)),  # the manifest's key: existing checkpoints resume
         "chunk_size": str(chunk_size),
         "n_states": str(spec.n),
         "dtype": str(jnp.result_type(osc.D)),
@@ -634,7 +668,7 @@ def basins(
         "process_index": pi,
         "lane_iterations": iters,
         "dt": float(dt),
-        "t_max": float(t_max),
+        "max_time": float(max_time),
         "hash": h,
     }
     return BasinMap(

@@ -174,8 +174,18 @@ def _trajectory_solve(
 
     def resid_theta(theta):
         o = osc0.replace(**{k: theta[i] for i, k in enumerate(params)})
+        # a failed trajectory enters the residual; the fit reports its own outcome
         sol = simulate(
-            o, y0, t1, dt=dt, switch=switch, eps=eps, solver=solver, saveat=saveat, kind="lax"
+            o,
+            y0,
+            t1,
+            dt=dt,
+            switch=switch,
+            eps=eps,
+            solver=solver,
+            saveat=saveat,
+            kind="lax",
+            throw=False,
         )
         ys = sol.ys
         r = ys[..., 0] - data

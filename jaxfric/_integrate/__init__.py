@@ -10,18 +10,18 @@ with stick ($w = 0$, $\xi' = V_0$) while $|\xi + 2 D V_0| \le \mu(0)$.
 
 ## Files
 
-- `_tableau`: [`ButcherTableau`][] and the schemes `RK4`, `DP5`, `TSIT5`, `DOP853` (order 8,
+- `_tableau`: `ButcherTableau` and the schemes `RK4`, `DP5`, `TSIT5`, `DOP853` (order 8,
   from diffrax's `Dopri8`), `SOLVERS`, `get_solver`, the SoA RK step `_rk`.
-- `_field`: the slip vector field step [`rk_step`][] and the smoothed sign [`smooth_sign`][].
-- `_lanes`: [`LaneState`][] (structure of arrays, one entry per lane), [`init_lanes`][],
-  [`resume`][], [`where_lanes`][], mode / stop / event codes, the per-lane (Kahan) clock.
-- `_base`: the switch interface [`AbstractSwitch`][] (`propose` / `accept` / `step`) and
-  [`Proposal`][].
-- `_exact`, `_smooth`: [`ExactSwitch`][], [`SmoothSwitch`][].
+- `_field`: the slip vector field step `rk_step` and the smoothed sign `smooth_sign`.
+- `_lanes`: `LaneState` (structure of arrays, one entry per lane), `init_lanes`,
+  `resume`, `where_lanes`, mode / stop / event codes, the per-lane (Kahan) clock.
+- `_base`: the switch interface `AbstractSwitch` (`propose` / `accept` / `step`) and
+  `Proposal`.
+- `_exact`, `_smooth`: `ExactSwitch`, `SmoothSwitch`.
 - `_events`: event location inside a step (Newton on the RK step length with the implicit
   function theorem for derivatives, grazing detection) and the Hermite dense output
-  [`hermite`][].
-- `_simulate`: [`make_switch`][], [`lane_step`][], [`run_lanes`][], [`active_lanes`][],
+  `hermite`.
+- `_simulate`: `make_switch`, `lane_step`, `run_lanes`, `active_lanes`,
   `simulate`, `SaveAt`, `Solution`.
 
 ## How a lane moves
@@ -44,7 +44,7 @@ that have one. Exact switch:
   crossing of `xi' = 0` in forward slip (that is the section `xi' = 0, xi > xi_S`), located
   like a crossing of `w = 0` (`v(h) = 0`): the lane's `t`, `xi` are the crossing, `v = 0`,
   `a = xi_S - xi`, `stop = STOP_SECTION`. `stop_at_stick` stops a lane where it sticks
-  (`stop = STOP_STICK`, `mode = STICK`, `xi` the stick position). [`resume`][] clears `stop`.
+  (`stop = STOP_STICK`, `mode = STICK`, `xi` the stick position). `resume` clears `stop`.
 - derivatives: the located event time is `t + h + delta` with the converged `h` stopped and
   `delta = (target - v1) / stop_gradient(a1)` (value round-off), so `d t_event` and
   `d xi_event = d xi1 + v1 d delta` are the implicit-function-theorem derivatives. Use
@@ -82,7 +82,8 @@ dP = jax.jacfwd(lambda a: section_return(a, osc)[0])(jnp.array([0.2]))  # P'(A):
   (`t_target` a per-lane array of the lanes' dtype).
 - Dense output on an accepted step from `(xi0, v0, a0)` to `(xi1, v1, a1)` of length `h`:
   `hermite(xi0, xi1, v0, v1, h, theta)`, `hermite(v0, v1, a0, a1, h, theta)`.
-- Tableaus: `"rk4"`, `"dp5"`, `"tsit5"`, `"dop853"` (alias `"dopri8"`) or a `ButcherTableau`.
+- Tableaus (diffrax's names): `"rk4"`, `"dopri5"`, `"tsit5"`, `"dopri8"` (order 8) or a
+  `ButcherTableau`; the older `"dp5"`, `"dop853"` warn.
 """
 
 from ._base import (
@@ -152,8 +153,10 @@ from ._simulate import (
     _solve_chunk as _solve_chunk,
     _solve_lanes as _solve_lanes,
     active_lanes as active_lanes,
+    DEFAULT_CHUNK_SIZE as DEFAULT_CHUNK_SIZE,
     lane_step as lane_step,
     make_switch as make_switch,
+    resolve_devices as resolve_devices,
     run_lanes as run_lanes,
     SaveAt as SaveAt,
     simulate as simulate,
@@ -161,7 +164,6 @@ from ._simulate import (
 )
 from ._smooth import SmoothSwitch as SmoothSwitch
 from ._tableau import (
-    _get_solver as _get_solver,
     _lincomb as _lincomb,
     _rk as _rk,
     ButcherTableau as ButcherTableau,

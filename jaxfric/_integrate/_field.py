@@ -53,7 +53,7 @@ def rk_step(
     - `xi`, `v`: position and velocity arrays.
     - `direction`: `+1` (forward slip, `w > 0`) or `-1` (backward slip), broadcasting.
     - `h`: step length(s).
-    - `solver`: `"rk4"`, `"dp5"` or a [`jaxfric.ButcherTableau`][].
+    - `solver`: `"rk4"`, `"dopri5"` or a [`jaxfric.ButcherTableau`][].
 
     **Returns:** `(xi1, v1)` after the step.
     """

@@ -77,7 +77,7 @@ class LaneState(eqx.Module):
     [`jaxfric.RESULTS`][] code); `t_c`, the compensation of the lane clock (Kahan summation:
     the time is `t - t_c` to working precision, so float32 clocks do not drift over many
     steps); and `stop` (int32: `STOP_NONE`, or why the lane stopped before its target time:
-    `STOP_SECTION`, `STOP_STICK`; a stopped lane does not move until [`resume`][] clears it).
+    `STOP_SECTION`, `STOP_STICK`; a stopped lane does not move until `resume` clears it).
     """
 
     t: Array
@@ -130,7 +130,7 @@ def init_lanes(
     switch: str = "exact",
     eps: ArrayLike = 1e-4,
 ) -> LaneState:
-    r"""Initial [`jaxfric.LaneState`][] for 1-D arrays `xi`, `v` at time `t0`.
+    r"""Initial `LaneState` for 1-D arrays `xi`, `v` at time `t0`.
 
     The mode follows `sign(w)`; a lane starting exactly at `w = 0` sticks if
     $|\xi + 2 D V_0| \le \mu(0)$, and otherwise slips in the direction of the friction it

@@ -4,6 +4,7 @@ generic lane loops `lane_step` / `run_lanes` every caller builds on."""
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import equinox as eqx
@@ -12,9 +13,11 @@ import jax
 import jax.lax as lax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import Mesh, PartitionSpec as P
 from jaxtyping import Array, ArrayLike
 
 from .._checks import is_concrete
+from .._deprecated import warn_default_change, warn_deprecated
 from .._oscillator import BeltOscillator, check_state
 from ._base import AbstractSwitch
 from ._exact import ExactSwitch
@@ -33,8 +36,8 @@ def make_switch(
     stop_at_stick: bool = False,
     grazing: bool = True,
 ) -> AbstractSwitch:
-    """The switch object for `"exact"` ([`ExactSwitch`][]) or `"smooth"` ([`SmoothSwitch`][]);
-    an [`AbstractSwitch`][] passes through. The stop conditions need the exact switch."""
+    """The switch object for `"exact"` (`ExactSwitch`) or `"smooth"` (`SmoothSwitch`);
+    an `AbstractSwitch` passes through. The stop conditions need the exact switch."""
     if isinstance(switch, AbstractSwitch):
         return switch
     tab = get_solver(solver)
@@ -76,22 +79,22 @@ def lane_step(
     stop_at_stick: bool = False,
     grazing: bool = True,
 ) -> tuple[LaneState, Array]:
-    r"""Advance every lane of a [`jaxfric.LaneState`][] by one iteration towards `t_stop`.
+    r"""Advance every lane of a `LaneState` by one iteration towards `t_stop`.
 
     Each lane takes one step of length `min(dt, t_stop - t)` (an exact-switch lane may instead
     spend the iteration locating an event, or take a sub-step up to an event). A lane reaches
     `t_stop` exactly (its clock is set to `t_stop` on the truncated step); lanes already at
     `t_stop`, stopped at an event (`state.stop != 0`) or with a non-success result do not
     change. Loop `while jnp.any(active)` (and your own stop conditions), e.g. inside
-    `equinox.internal.while_loop`, or use [`run_lanes`][].
+    `equinox.internal.while_loop`, or use `run_lanes`.
 
     **Arguments:**
 
     - `osc`: the oscillator (its floating-point arrays are cast to the lanes' dtype).
-    - `state`: from [`jaxfric.init_lanes`][] or a previous `lane_step`.
+    - `state`: from `init_lanes` or a previous `lane_step`.
     - `t_stop`: per-lane (or scalar) time to advance towards.
     - `dt`, `switch`, `eps`, `solver`: as [`jaxfric.simulate`][] (`switch` may also be an
-      [`AbstractSwitch`][] from [`make_switch`][]).
+      `AbstractSwitch` from `make_switch`).
     - `max_event_iterations`: cap on the Newton iterations for one event.
     - `stop_at_section`, `stop_at_stick`: stop a lane at its first crossing of the section
       `xi' = 0, xi > xi_S` (located inside the step; the lane's `t`, `xi` are the crossing,
@@ -134,7 +137,7 @@ def run_lanes(
     max_steps: int | None = None,
     kind: str = "lax",
 ) -> LaneState:
-    r"""Run [`lane_step`][] until every lane is at `t_stop`, stopped at an event or failed
+    r"""Run `lane_step` until every lane is at `t_stop`, stopped at an event or failed
     (traceable: call it under `jax.jit`; differentiable: `kind="lax"` for forward mode,
     `jax.jvp`/`jax.jacfwd`, or `"checkpointed"` with a static `max_steps` for reverse mode).
 
@@ -143,7 +146,7 @@ def run_lanes(
     amplitude `run_lanes(..., stop_at_section=True).xi` w.r.t. the initial state or the
     oscillator's parameters is the derivative of the discrete return map.
 
-    **Returns:** the final [`jaxfric.LaneState`][].
+    **Returns:** the final `LaneState`.
     """
     sw = make_switch(
         switch,
@@ -342,13 +345,39 @@ def _solve_lanes(osc, xi0, v0, t0, t1, dt, ts, eps, config: _Config):
     return out
 
 
-@eqx.filter_jit
-def _solve_chunk(osc, xi0, v0, t0, t1, dt, ts, eps, config: _Config, n_devices: int):
-    if n_devices == 1:
-        return _solve_lanes(osc, xi0, v0, t0, t1, dt, ts, eps, config)
-    from jax.sharding import Mesh, PartitionSpec as P
+# trajectories (or basin states) per chunk, unless a caller says otherwise
+DEFAULT_CHUNK_SIZE = 65536
 
-    mesh = Mesh(np.array(jax.devices()[:n_devices]), ("lanes",))
+
+def resolve_devices(devices, caller: str) -> tuple:
+    """The devices to shard over: a sequence of jax devices (default `jax.local_devices()`). A
+    count `n` (the old form of `simulate(devices=)`) means the first `n`, with a warning."""
+    if devices is None:
+        return tuple(jax.local_devices())
+    if isinstance(devices, int | np.integer) and not isinstance(devices, bool):
+        avail = jax.local_devices()
+        if not 1 <= int(devices) <= len(avail):
+            raise ValueError(
+                f"devices must be a sequence of jax devices (or a count in [1, {len(avail)}], "
+                f"deprecated), got {devices!r}"
+            )
+        warn_deprecated(
+            f"{caller}(devices=<int>) is deprecated; pass a sequence of devices, e.g. "
+            f"jax.local_devices()[:{int(devices)}]",
+            stacklevel=4,
+        )
+        return tuple(avail[: int(devices)])
+    devs = tuple(devices) if isinstance(devices, Sequence) else (devices,)
+    if not devs or not all(isinstance(d, jax.Device) for d in devs):
+        raise ValueError(f"devices must be a non-empty sequence of jax devices, got {devices!r}")
+    return devs
+
+
+@eqx.filter_jit
+def _solve_chunk(osc, xi0, v0, t0, t1, dt, ts, eps, config: _Config, devices: tuple):
+    if len(devices) == 1:
+        return _solve_lanes(osc, xi0, v0, t0, t1, dt, ts, eps, config)
+    mesh = Mesh(np.array(devices), ("lanes",))
     f = jax.shard_map(
         lambda o, x, v, a, b, c, d, e: _solve_lanes(o, x, v, a, b, c, d, e, config),
         mesh=mesh,
@@ -391,9 +420,9 @@ def simulate(
     chunk_size: int | None = None,
     max_steps: int | None = None,
     kind: str = "checkpointed",
-    devices: int | None = None,
+    devices: Sequence[jax.Device] | None = None,
     max_event_iterations: int = 16,
-    throw: bool = False,
+    throw: bool | None = None,
 ) -> Solution:
     r"""Integrate the mass-on-a-belt oscillator for a batch of initial states.
 
@@ -414,20 +443,27 @@ def simulate(
     - `t0`: initial time.
     - `switch`: `"exact"` (default; Filippov stick/slip with located events, analytic stick) or
       `"smooth"` (`sign(w)` replaced by the C^1 cubic regularisation of width `eps`,
-      [`jaxfric.smooth_sign`][]; differentiable everywhere, approximate).
+      `smooth_sign`; differentiable everywhere, approximate).
     - `eps`: width of the smoothed switch.
-    - `solver`: `"rk4"` (classical, order 4) or `"dp5"` (Dormand-Prince 5 used with a fixed step,
-      order 5), or a [`jaxfric.ButcherTableau`][].
+    - `solver`: diffrax's names: `"rk4"` (classical, order 4), `"dopri5"` (Dormand-Prince 5 used
+      with a fixed step, order 5), `"tsit5"` (Tsitouras 5), `"dopri8"` (order 8), or a
+      [`jaxfric.ButcherTableau`][]. The older `"dp5"`, `"dop853"` warn.
     - `saveat`: a [`jaxfric.SaveAt`][]; default: only the final state.
-    - `chunk_size`: trajectories per chunk (default `65536`); larger batches are processed chunk
-      by chunk (memory bounded by one chunk), each chunk sharded over the devices.
+    - `chunk_size`: trajectories per chunk (default 65536, as in [`jaxfric.basins`][]); larger
+      batches are processed chunk by chunk (memory bounded by one chunk), each chunk sharded
+      over the devices.
     - `max_steps`: cap on loop iterations per chunk (default: about twice the number of steps,
       plus room for events); lanes that do not reach `t1` get `RESULTS.max_steps_reached`.
     - `kind`: loop kind of `equinox.internal.while_loop`: `"checkpointed"` (default; supports
       reverse-mode `jax.grad`) or `"lax"` (supports forward-mode `jax.jvp`/`jax.jacfwd`).
-    - `devices`: number of `jax.devices()` to shard over (default: all).
+    - `devices`: the devices to shard each chunk over, a sequence of `jax.Device` (default:
+      `jax.local_devices()`), as in [`jaxfric.basins`][]. A count is deprecated.
     - `max_event_iterations`: cap on Newton iterations per event.
-    - `throw`: raise a `RuntimeError` (outside jit) if any trajectory failed.
+    - `throw`: `True`: raise a `RuntimeError` (outside jit; under jit an equinox runtime error)
+      if any trajectory failed, as diffrax does. `False`: never; `Solution.result` reports
+      each failure. Default `None`: as `False`, but a `FutureWarning` when a trajectory failed
+      (outside jit), because the default becomes `True` in 0.3: pass `throw=False` for batches
+      that may fail.
 
     **Returns:** a [`jaxfric.Solution`][].
 
@@ -498,10 +534,8 @@ def simulate(
 
     if max_steps is None:
         max_steps = _default_max_steps(t0f, t1f, dtf, n_save if save_ts else 0, switch)
-    n_dev_avail = len(jax.devices())
-    n_dev = n_dev_avail if devices is None else int(devices)
-    if not 1 <= n_dev <= n_dev_avail:
-        raise ValueError(f"devices must be in [1, {n_dev_avail}], got {devices!r}")
+    devices = resolve_devices(devices, "simulate")
+    n_dev = len(devices)
     config = _Config(
         switch=switch,
         tab=tab,
@@ -511,7 +545,7 @@ def simulate(
         kind=kind,
         max_event_iterations=int(max_event_iterations),
     )
-    chunk = 65536 if chunk_size is None else int(chunk_size)
+    chunk = DEFAULT_CHUNK_SIZE if chunk_size is None else int(chunk_size)
     chunk = min(chunk, n)
     chunk = -(-chunk // n_dev) * n_dev  # multiple of the device count
     t0a = jnp.asarray(t0f, dtype)
@@ -526,7 +560,7 @@ def simulate(
         if m < chunk:
             pad = jnp.broadcast_to(flat[:1], (chunk - m, 2))
             part = jnp.concatenate([part, pad], axis=0)
-        o = _solve_chunk(osc, part[:, 0], part[:, 1], t0a, t1a, dta, ts, epsa, config, n_dev)
+        o = _solve_chunk(osc, part[:, 0], part[:, 1], t0a, t1a, dta, ts, epsa, config, devices)
         if m < chunk:
             o = jax.tree.map(lambda x: x[:m], o)
         outs.append(o)
@@ -555,6 +589,13 @@ def simulate(
         t0=t0a,
         t1=t1a,
     )
+    if throw is None and is_concrete(out["result"]):
+        n_bad = int(np.sum(np.asarray(out["result"]) != RESULTS.success))
+        if n_bad:
+            warn_default_change(
+                f"simulate: {n_bad} trajectory(ies) failed (see Solution.result); simulate will "
+                "raise by default, as diffrax: pass throw=False for batches that may fail"
+            )
     if throw:
         res = sol.result
         if is_concrete(res):

@@ -7,6 +7,8 @@ from typing import NamedTuple
 import diffrax
 import numpy as np
 
+from .._deprecated import warn_deprecated
+
 
 class ButcherTableau(NamedTuple):
     r"""An explicit Runge-Kutta scheme (static structure, hashable).
@@ -38,7 +40,7 @@ RK4 = ButcherTableau(
 )
 
 DP5 = ButcherTableau(
-    name="dp5",
+    name="dopri5",
     order=5,
     c=(0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0),
     a=(
@@ -67,19 +69,30 @@ def _from_diffrax(name: str, order: int, diffrax_tableau) -> ButcherTableau:
 
 # the order-8 Dormand-Prince (DOP853) and the Tsitouras 5 tableaus, taken from diffrax (used
 # with a fixed step: the embedded error estimates are not needed)
-DOP853 = _from_diffrax("dop853", 8, diffrax.Dopri8.tableau)
+DOP853 = _from_diffrax("dopri8", 8, diffrax.Dopri8.tableau)
 TSIT5 = _from_diffrax("tsit5", 5, diffrax.Tsit5.tableau)
 
-SOLVERS = {"rk4": RK4, "dp5": DP5, "dop853": DOP853, "dopri8": DOP853, "tsit5": TSIT5}
+# the solver names of the whole library: diffrax's
+SOLVERS = {"rk4": RK4, "dopri5": DP5, "dopri8": DOP853, "tsit5": TSIT5}
+# older names, accepted with a DeprecationWarning for one release
+_OLD_SOLVER_NAMES = {"dp5": "dopri5", "dop853": "dopri8"}
 
 
 def get_solver(solver) -> ButcherTableau:
     """The tableau for a name in `SOLVERS` (case-insensitive) or a ButcherTableau itself."""
     if isinstance(solver, ButcherTableau):
         return solver
-    if isinstance(solver, str) and solver.lower() in SOLVERS:
-        return SOLVERS[solver.lower()]
-    raise ValueError(f"solver must be one of {sorted(SOLVERS)} or a ButcherTableau, got {solver!r}")
+    name = solver.lower() if isinstance(solver, str) else None
+    if name in _OLD_SOLVER_NAMES:
+        new = _OLD_SOLVER_NAMES[name]
+        warn_deprecated(f'solver="{name}" is deprecated; use solver="{new}"', stacklevel=4)
+        name = new
+    if name in SOLVERS:
+        return SOLVERS[name]
+    raise ValueError(
+        f"solver must be one of {', '.join(map(repr, SOLVERS))} or a jaxfric.ButcherTableau, "
+        f"got {solver!r}"
+    )
 
 
 def _lincomb(coeffs, ks):
@@ -107,7 +120,3 @@ def _rk(accel, xi, v, a0, h, tab: ButcherTableau):
     v1 = v + h * _lincomb(tab.b, kv)
     a1 = kv[-1] if tab.fsal else accel(xi1, v1)
     return xi1, v1, a1
-
-
-
-_get_solver = get_solver

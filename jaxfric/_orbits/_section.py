@@ -1,6 +1,6 @@
 r"""The orbit computations' use of the stick/slip core (`jaxfric._integrate`).
 
-- `ForwardSlidingSwitch`: a switch of the core's interface ([`AbstractSwitch`][]) for the
+- `ForwardSlidingSwitch`: a switch of the core's interface (`AbstractSwitch`) for the
   smooth *forward-sliding* flow $\xi'' + 2D\xi' + \xi = \mu(V_0 - \xi')$ without the switch
   at $w = 0$ (the sliding return map is its analytic continuation, also where an orbit
   reaches $w = 0$), in the shifted coordinate $z = \xi - \xi_S$ (round-off scales with the
@@ -51,26 +51,30 @@ from .._integrate import (
     STOP_NONE,
     STOP_SECTION,
 )
+from .._integrate._tableau import _OLD_SOLVER_NAMES
 
 
 # ----------------------------------------------------------------------------- solvers
-_SOLVER_NAMES = {"dopri8": "dop853", "dopri5": "dp5", "tsit5": "tsit5"}
+# the orbit solvers (accurate enough for shooting to 1e-13) and their default steps
 _DEFAULT_DT = {"dopri8": 0.05, "dopri5": 0.01, "tsit5": 0.01}
 
 
 def tableau(solver: str) -> ButcherTableau:
-    """The core's tableau for an orbit solver name (`"dopri8"`, `"dopri5"`, `"tsit5"`)."""
-    if solver not in _SOLVER_NAMES:
-        raise ValueError(f"solver must be one of {sorted(_SOLVER_NAMES)}, got {solver!r}")
-    return get_solver(_SOLVER_NAMES[solver])
+    """The core's tableau for an orbit solver name (`"dopri8"`, `"dopri5"`, `"tsit5"`; the
+    older `"dop853"`, `"dp5"` warn)."""
+    if solver not in _DEFAULT_DT and solver not in _OLD_SOLVER_NAMES:
+        raise ValueError(
+            f"solver must be one of {', '.join(map(repr, _DEFAULT_DT))}, got {solver!r}"
+        )
+    return get_solver(solver)
 
 
 def default_dt(dt, solver):
-    tableau(solver)  # validates the name
+    name = tableau(solver).name  # validates the name
     if dt is not None:
         check_positive(dt, "dt")
         return float(dt)
-    return _DEFAULT_DT[solver]
+    return _DEFAULT_DT[name]
 
 
 def max_steps_for(max_time, dt):

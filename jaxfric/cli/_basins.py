@@ -120,7 +120,10 @@ def states(args, osc, spec, *, reserved=()):
             axes[axis] = (lo / s, hi / s, k)
     if args.samples is not None:
         return jf.UniformSamples(
-            n=args.samples, x_range=axes["x"][:2], v_range=axes["v"][:2], seed=args.seed
+            n=args.samples,
+            x_range=axes["x"][:2],
+            v_range=axes["v"][:2],
+            key=jax.random.key(args.seed),
         )
     total = axes["x"][2] * axes["v"][2]
     if total > 2**31 - 1:
