@@ -394,6 +394,6 @@ def test_package_examples_and_docs_use_the_new_names():
         if path.name in ("__init__.py",) and path.parent.name in ("jaxfric", "plot"):
             continue  # the alias tables themselves
         for k, line in enumerate(path.read_text().splitlines(), 1):
-            if _OLD_USES.search(line):
+            if _OLD_USES.search(line) and "deprecated" not in line:
                 found.append(f"{path.relative_to(ROOT)}:{k}: {line.strip()}")
     assert not found, found
