@@ -60,7 +60,8 @@ def _reexports(init: pathlib.Path) -> dict[str, list[str]]:
             names = [
                 a.asname or a.name for a in node.names if not (a.asname or a.name).startswith("_")
             ]
-            groups.setdefault(head, []).extend(names)
+            if names:  # a private helper import (e.g. `_deprecated`) makes no page
+                groups.setdefault(head, []).extend(names)
     return groups
 
 
