@@ -48,6 +48,7 @@ import numpy as np
 from _machine import finish_record, load_average, ratio, run_record, vm_hwm_mb
 
 import jaxfric as jf
+from jaxfric._basins._codes import label_name  # until the labels are an enumeration
 
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -289,7 +290,7 @@ def case_grid(n, cfg, rng):
         "fast_map": measurement("jaxfric fast, whole grid", f"all {n * n}", t_map),
         "chunk_size": bm.info["chunk_size"],
         "lane_steps": bm.info["lane_iterations"],
-        "fractions": {jf.label_name(k): v for k, v in bm.fractions.items()},
+        "fractions": {label_name(k): v for k, v in bm.fractions.items()},
         "min_disturbance_exact": bm.min_disturbance_exact,
     }
 
@@ -327,7 +328,7 @@ def case_samples(n, cfg, rng):
     osc = jf.BeltOscillator.paper_example(D=0.037)
     att = jf.find_attractors(osc)
     xg, vg = jf.basin_grid(osc, (2, 2))
-    s = jf.UniformSamples(n=n, x_range=(xg[0], xg[-1]), v_range=(vg[0], vg[-1]), seed=1)
+    s = jf.UniformSamples(n=n, x_range=(xg[0], xg[-1]), v_range=(vg[0], vg[-1]), key=jax.random.key(1))
     bm, t_fast = timed(lambda: jf.basins(osc, s, attractors=att), cfg["repeat"])
     states = bm.states
     fast = measurement("jaxfric fast", f"all {n} samples", t_fast)
@@ -343,7 +344,7 @@ def case_samples(n, cfg, rng):
         "n_states": n,
         "fast": fast,
         "fractions": {
-            jf.label_name(k): [bm.fractions[k], bm.fraction_stderr[k]] for k in bm.fractions
+            label_name(k): [bm.fractions[k], bm.fraction_stderr[k]] for k in bm.fractions
         },
         "unstable_cycle_amplitude": [c.section_amplitude for c in att.cycles],
         "reference": measurement(
@@ -385,7 +386,7 @@ def case_pybasin(n, cfg):
         "n_states": n,
         "fast": fast,
         "attractor_search_seconds_incl_compile": t_att,
-        "fractions": {jf.label_name(k): v for k, v in bm.fractions.items()},
+        "fractions": {label_name(k): v for k, v in bm.fractions.items()},
         "reference": measurement("jaxfric brute", f"{n} states", t_ref),
         "reference_labels": compare_labels(ref.labels, bm.labels),
     }
@@ -453,7 +454,7 @@ def case_big(n):
         "chunk_size": bm.info["chunk_size"],
         "n_chunks": bm.info["n_chunks"],
         "lane_steps_per_state": bm.info["lane_iterations"] * 4096 / (n * n),
-        "fractions": {jf.label_name(k): v for k, v in bm.fractions.items()},
+        "fractions": {label_name(k): v for k, v in bm.fractions.items()},
         "load_end": load_average(),
     }
 

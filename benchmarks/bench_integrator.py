@@ -10,7 +10,7 @@ count; event sub-steps of the exact switch are extra work it has to absorb).
 1. Target (issue 12): N = 65536 and 262144, t1 = 5, dt = 0.01, final state only, float64 and
    float32: `jf.simulate(switch="exact")` against the CEILING, the fastest of four plain
    structure-of-arrays `lax.scan` RK4 integrators of the smoothed model written here (sign as
-   `tanh(w/eps)` or as the cubic C^1 sign of `jf.smooth_sign`; one call on all N, or balanced
+   `tanh(w/eps)` or as the cubic C^1 sign of jaxfric's smoothed switch; one call on all N, or balanced
    chunks of <= 65536 lanes). All methods run on the same states, interleaved, best of repeats.
 2. Scan: N = 1e2 ... 1e5 in process (exact, smooth, both plain-scan signs), N = 1e6 in one
    subprocess per point whose peak memory is its own VmHWM (/proc/self/status).
@@ -106,11 +106,13 @@ def chunk_for(n):
 # ====================================================================== jaxfric
 def simulate_fn(osc, y0, t1, switch, *, solver="rk4", dt=DT, chunk_size=None, devices=None):
     """jf.simulate as a user calls it (default chunking unless given)."""
-    kw = dict(dt=dt, switch=switch, eps=EPS_SMOOTH, solver=solver)
+    # the results keep their labels ("dp5", a device count); jaxfric takes diffrax's solver names
+    # and a sequence of devices
+    kw = dict(dt=dt, switch=switch, eps=EPS_SMOOTH, solver={"dp5": "dopri5"}.get(solver, solver))
     if chunk_size is not None:
         kw["chunk_size"] = chunk_size
     if devices is not None:
-        kw["devices"] = devices
+        kw["devices"] = jax.local_devices()[:devices]
 
     def run():
         return jax.block_until_ready(jf.simulate(osc, y0, t1, **kw))
@@ -122,7 +124,7 @@ def simulate_fn(osc, y0, t1, switch, *, solver="rk4", dt=DT, chunk_size=None, de
 def make_plain_scan(osc, dtype, t1, variant, dt=DT, eps=EPS_SMOOTH):
     """A plain structure-of-arrays `lax.scan` RK4 of the smoothed model, nothing else (no
     clocks, modes, statistics or checks). `variant` = "<sign> <chunking>": sign `tanh` is
-    tanh(w/eps), `cubic` the C^1 cubic of `jf.smooth_sign` (sign(w) outside |w| < eps);
+    tanh(w/eps), `cubic` the C^1 cubic of jaxfric's smoothed switch (sign(w) outside |w| < eps);
     `chunked` runs balanced chunks of <= 65536 lanes, `unchunked` one call on all lanes."""
     sign, chunking = variant.split()
     law = osc.law

@@ -8,11 +8,11 @@ import importlib.metadata as _metadata
 from . import _basins, _fit, _integrate
 from ._averaging import (
     amplitude_rate as amplitude_rate,
+    averaged_bifurcation_diagram as averaged_bifurcation_diagram,
+    AveragedBifurcationDiagram as AveragedBifurcationDiagram,
     AveragedCycle as AveragedCycle,
     Averaging as Averaging,
     averaging as averaging,
-    bifurcation_diagram as averaged_bifurcation_diagram,
-    BifurcationDiagram as AveragedBifurcationDiagram,
     CENTER as CENTER,
     cubic_coefficients as cubic_coefficients,
     CubicCoefficients as CubicCoefficients,

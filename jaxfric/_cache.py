@@ -116,7 +116,7 @@ def enable_compilation_cache(path=None) -> pathlib.Path | None:
 
     **Arguments:**
 
-    - `path`: the cache folder; `None` uses [`default_cache_dir`][jaxfric._cache.default_cache_dir]
+    - `path`: the cache folder; `None` uses the default folder
       (``$JAXFRIC_CACHE_DIR``, else ``$XDG_CACHE_HOME/jaxfric/jax-<jax version>``, else
       ``~/.cache/jaxfric/jax-<jax version>``). Created if missing (mode 0700: JAX's cache holds
       executable code and must only be writable by you).

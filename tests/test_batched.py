@@ -171,8 +171,8 @@ def test_maps(law_type, method):
     kw = dict(n_scan=40, method=method, **FAST)
     values = jnp.array([0.0, 0.02, 0.04, 0.06])
     # max_cycles=1 and 3 x 4 points on both maps: one chunk kernel serves both
-    bd = jf.bifurcation_diagram(osc, "D", values, max_cycles=1, **kw)
-    ref = _vmap(lambda o: jf.bifurcation_diagram(o, "D", values, max_cycles=1, **kw), osc)
+    bd = jf.averaged_bifurcation_diagram(osc, "D", values, max_cycles=1, **kw)
+    ref = _vmap(lambda o: jf.averaged_bifurcation_diagram(o, "D", values, max_cycles=1, **kw), osc)
     for field in ("amplitudes", "stable", "valid", "validity_code", "extended_damping", "V0"):
         assert getattr(bd, field).shape[:2] == (N, 4)
         _close(getattr(bd, field), getattr(ref, field), rtol=1e-10)

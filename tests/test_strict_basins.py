@@ -4,6 +4,7 @@ the Hopf border."""
 
 import math
 
+import jax
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -78,7 +79,7 @@ def test_minimal_disturbance_is_the_distance_to_the_cycle_orbit():
 def test_basin_sweep_matches_single_maps_and_the_scipy_cycle():
     osc = jf.BeltOscillator.paper_example(D=0.04)
     values = [0.038, 0.04, 0.045]
-    s = jf.UniformSamples(n=600, x_range=(-0.2, 0.8), v_range=(-0.5, 0.5), seed=3)
+    s = jf.UniformSamples(n=600, x_range=(-0.2, 0.8), v_range=(-0.5, 0.5), key=jax.random.key(3))
     sw = jf.basin_sweep(osc, "D", values, s)
     np.testing.assert_array_equal(np.asarray(sw.values), values)
     steady = sw.fraction(jf.STEADY_SLIDING)

@@ -94,7 +94,7 @@ def test_reference_has_stick_phases():
 def test_dp5_convergence_order_with_events_inside_steps():
     # replaces "8x smaller error for 4x smaller dt": the fitted order and every local one
     dts = np.array([0.4, 0.2, 0.1, 0.05, 0.025])
-    e = errors("dp5", dts)
+    e = errors("dopri5", dts)
     assert abs(fitted_order(dts, e) - 5) < 0.3, e
     local = np.diff(np.log(e)) / np.diff(np.log(dts))
     assert np.all((local > 4.6) & (local < 5.6)), local

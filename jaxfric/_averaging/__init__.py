@@ -22,7 +22,7 @@ from $g$:
 - [`jaxfric.cubic_coefficients`][], [`jaxfric.K_from_k`][], [`jaxfric.k_from_K`][] and
   [`jaxfric.friction_planes`][] are the generalised (cubic) analysis of section 4 (eqs. 33, 47-49);
 - [`jaxfric.sensitivities`][] and [`jaxfric.cycle_amplitude`][] differentiate it all;
-- [`jaxfric.stability_map`][], [`jaxfric.bifurcation_diagram`][], [`jaxfric.quadrant_map`][],
+- [`jaxfric.stability_map`][], [`jaxfric.averaged_bifurcation_diagram`][], [`jaxfric.quadrant_map`][],
   [`jaxfric.friction_plane_map`][] are the parameter maps of Figs. 9, 10, 12/15, 14, 16-17 as data
   (the figures are in `jaxfric.plot`).
 
@@ -60,8 +60,8 @@ from ._cycles import (
 )
 from ._hopf import hopf_border as hopf_border
 from ._maps import (
-    bifurcation_diagram as bifurcation_diagram,
-    BifurcationDiagram as BifurcationDiagram,
+    averaged_bifurcation_diagram as averaged_bifurcation_diagram,
+    AveragedBifurcationDiagram as AveragedBifurcationDiagram,
     CENTER as CENTER,
     friction_plane_map as friction_plane_map,
     FrictionPlaneMap as FrictionPlaneMap,

@@ -36,7 +36,7 @@ def _stick_slip_radius(osc: BeltOscillator) -> Array:
 def stick_slip_radius(osc: BeltOscillator) -> Array:
     r"""Harmonic estimate of the size of the stick-slip cycle about the steady state,
     $R = \sqrt{z_e^2 + V_0^2}$ with $z_e = \mu(0) - 2DV_0 - \mu(V_0)$ the stick-exit point
-    (THEORY.md section 7) in shifted coordinates.
+    $(\mu(0) - 2DV_0, V_0)$ in shifted coordinates.
 
     This is the border B2 of Fig. 15 as jaxfric reads it (the paper gives no formula): a circle
     $A_2 \ge R$ lies outside the stick-slip cycle. It is a first-order (harmonic) estimate; the

@@ -17,6 +17,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike
 
 from .._checks import check_positive
+from .._deprecated import warn_deprecated
 from .._friction import _float_array
 from .._oscillator import BeltOscillator
 from ._common import (
@@ -94,7 +95,34 @@ def _on_grid(osc, updates, grid_shape, lo_rel, hi_rel, method, n_nodes, n_terms,
     return unflatten(out, shape)
 
 
-class BifurcationDiagram(eqx.Module):
+def _relative_range(caller, relative_amplitude_range, amplitude_range) -> tuple[float, float]:
+    """The relative search range `(lo, hi)` of a map over `V0`. `amplitude_range=` keeps its
+    old relative meaning for one release, with a warning."""
+    if amplitude_range is not None:
+        if relative_amplitude_range is not None:
+            raise TypeError(
+                f"{caller}() got both amplitude_range= (deprecated) and "
+                "relative_amplitude_range=; pass only relative_amplitude_range="
+            )
+        warn_deprecated(
+            f"{caller}(amplitude_range=) is relative to V0 here; pass relative_amplitude_range= "
+            "(same meaning): amplitude_range= becomes absolute, as in averaging, and its "
+            "relative meaning is",
+            stacklevel=4,
+        )
+        relative_amplitude_range = amplitude_range
+    if relative_amplitude_range is None:
+        relative_amplitude_range = (1e-6, 2.0)
+    lo, hi = (float(x) for x in relative_amplitude_range)
+    if not 0 < lo < hi:
+        raise ValueError(
+            "relative_amplitude_range must satisfy 0 < lo < hi, got "
+            f"{tuple(relative_amplitude_range)}"
+        )
+    return lo, hi
+
+
+class AveragedBifurcationDiagram(eqx.Module):
     r"""Averaged bifurcation diagram: stationary amplitudes against one parameter (Fig. 14),
     with the phase-portrait types along the way (Fig. 10).
 
@@ -144,18 +172,19 @@ class BifurcationDiagram(eqx.Module):
         return out
 
 
-def bifurcation_diagram(
+def averaged_bifurcation_diagram(
     osc: BeltOscillator,
     name: str,
     values: ArrayLike,
     *,
-    amplitude_range: tuple[float, float] = (1e-6, 2.0),
+    relative_amplitude_range: tuple[float, float] | None = None,
+    amplitude_range: tuple[float, float] | None = None,
     method: str = "quadrature",
     n_nodes: int = 64,
     n_terms: int | None = None,
     n_scan: int = 400,
     max_cycles: int = 4,
-) -> BifurcationDiagram:
+) -> AveragedBifurcationDiagram:
     r"""Averaged bifurcation diagram (Fig. 14) and phase-portrait section (Fig. 10): for each
     value of parameter `name`, the cycles of the amplitude equation with stability and
     validity, and the type of the steady state.
@@ -165,23 +194,26 @@ def bifurcation_diagram(
     - `osc`: the [`jaxfric.BeltOscillator`][] (all other parameters stay fixed); batched fields
       give one diagram per oscillator of the batch (the batch shape in front of every array).
     - `name`: `"D"`, `"V0"` or a scalar law field; `values`: 1-D array.
-    - `amplitude_range`: `(lo, hi)` **relative to V0** (default `(1e-6, 2)`).
+    - `relative_amplitude_range`: the cycle search range `(lo, hi)` **relative to V0** (default
+      `(1e-6, 2)`), so that one range serves every value of `V0`. `amplitude_range=` is the
+      deprecated name of this relative range (it becomes absolute, as in
+      [`jaxfric.averaging`][], in 0.3).
     - `method`, `n_nodes`, `n_terms`, `n_scan`, `max_cycles`: see [`jaxfric.averaging`][].
 
-    **Returns:** a [`jaxfric.BifurcationDiagram`][].
+    **Returns:** a [`jaxfric.AveragedBifurcationDiagram`][].
     """
     check_osc(osc)
     check_name(osc, name)
     check_method(method, osc, n_terms)
     check_nodes(n_nodes)
     values = check_values(values, "values")
-    lo, hi = (float(x) for x in amplitude_range)
-    if not 0 < lo < hi:
-        raise ValueError(f"amplitude_range must satisfy 0 < lo < hi, got {amplitude_range}")
+    lo, hi = _relative_range(
+        "averaged_bifurcation_diagram", relative_amplitude_range, amplitude_range
+    )
     roots, slopes, found, K1, V0, R = _on_grid(
         osc, {name: values}, values.shape, lo, hi, method, n_nodes, n_terms, n_scan, max_cycles
     )
-    return BifurcationDiagram(
+    return AveragedBifurcationDiagram(
         parameter=name,
         values=values,
         amplitudes=roots,
@@ -233,7 +265,8 @@ def stability_map(
     x: tuple[str, ArrayLike],
     y: tuple[str, ArrayLike],
     *,
-    amplitude_range: tuple[float, float] = (1e-6, 2.0),
+    relative_amplitude_range: tuple[float, float] | None = None,
+    amplitude_range: tuple[float, float] | None = None,
     method: str = "quadrature",
     n_nodes: int = 64,
     n_scan: int = 200,
@@ -246,8 +279,10 @@ def stability_map(
       map per oscillator of the batch (the batch shape in front of every array).
     - `x`, `y`: `(name, values)` pairs, e.g. `("D", jnp.linspace(0, 0.1, 101))` and
       `("alpha", jnp.linspace(0.5, 8, 101))`.
-    - `amplitude_range`: cycle search range relative to `V0`; `method`, `n_nodes`, `n_scan` as
-      in [`jaxfric.averaging`][] (`method="closed"` is much faster for the exponential law).
+    - `relative_amplitude_range`: cycle search range relative to `V0` (default `(1e-6, 2)`;
+      `amplitude_range=` is its deprecated name, absolute from 0.3); `method`, `n_nodes`,
+      `n_scan` as in [`jaxfric.averaging`][] (`method="closed"` is much faster for the
+      exponential law).
 
     **Returns:** a [`jaxfric.StabilityMap`][].
     """
@@ -261,9 +296,7 @@ def stability_map(
     check_nodes(n_nodes)
     xv = check_values(xv, "x values")
     yv = check_values(yv, "y values")
-    lo, hi = (float(v) for v in amplitude_range)
-    if not 0 < lo < hi:
-        raise ValueError(f"amplitude_range must satisfy 0 < lo < hi, got {amplitude_range}")
+    lo, hi = _relative_range("stability_map", relative_amplitude_range, amplitude_range)
     X, Y = jnp.meshgrid(xv, yv)
     roots, slopes, found, K1, V0, _ = _on_grid(
         osc, {xn: X, yn: Y}, X.shape, lo, hi, method, n_nodes, None, n_scan, 1

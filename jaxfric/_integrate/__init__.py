@@ -2,7 +2,7 @@ r"""The one stick/slip core: batched fixed-step Runge-Kutta for the mass-on-a-be
 with the exact (Filippov) or the smoothed switch. Every caller (simulate, basin labelling,
 return map, shooting, Floquet multipliers, stick-slip cycle, continuation, fits) steps with it.
 
-The system (THEORY.md eqs. 10-11):
+The system (the paper's eqs. (10)-(11)):
 
 $$\xi'' + 2 D \xi' + \xi = \operatorname{sign}(w)\, \mu(|w|), \qquad w = V_0 - \xi',$$
 

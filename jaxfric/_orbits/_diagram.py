@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from .._averaging import bifurcation_diagram as averaged_diagram
+from .._averaging import averaged_bifurcation_diagram
 from .._deprecated import renamed_kwargs
 from .._oscillator import BeltOscillator
 from ._continuation import _join, continue_cycles
@@ -19,7 +19,7 @@ def _averaged(osc, name, grid):
     """The first-order averaging prediction on `grid`, or None where averaging does not
     apply to the oscillator (its `ValueError`)."""
     try:
-        return averaged_diagram(osc, name, jnp.asarray(grid))
+        return averaged_bifurcation_diagram(osc, name, jnp.asarray(grid))
     except ValueError:
         return None
 
