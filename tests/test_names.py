@@ -253,6 +253,34 @@ def test_throw_default_warns_when_a_trajectory_failed():
         _sim(max_steps=4, throw=True)
 
 
+# --------------------------------------------------------------------------- amplitude ranges
+def test_relative_amplitude_range_of_the_maps():
+    D = np.array([0.03, 0.04])
+    new = jf.averaged_bifurcation_diagram(
+        _PAPER, "D", D, method="closed", relative_amplitude_range=(1e-6, 1.5)
+    )
+    with pytest.warns(
+        DeprecationWarning, match="relative to V0 here; pass relative_amplitude_range"
+    ):
+        old = jf.averaged_bifurcation_diagram(
+            _PAPER, "D", D, method="closed", amplitude_range=(1e-6, 1.5)
+        )
+    np.testing.assert_array_equal(old.amplitudes, new.amplitudes)
+    # the cycle of the paper at D = 0.04 (the unstable one) lies inside the range
+    assert np.isfinite(np.asarray(new.amplitudes)[1]).any()
+    for fn, args in (
+        (jf.averaged_bifurcation_diagram, (_PAPER, "D", D)),
+        (jf.stability_map, (_PAPER, ("D", D), ("alpha", np.array([1.0, 2.0])))),
+    ):
+        assert "relative_amplitude_range" in inspect.signature(fn).parameters
+        with pytest.raises(
+            TypeError, match="both amplitude_range= .* and relative_amplitude_range="
+        ):
+            fn(*args, amplitude_range=(1e-6, 2.0), relative_amplitude_range=(1e-6, 2.0))
+        with pytest.raises(ValueError, match="relative_amplitude_range must satisfy 0 < lo < hi"):
+            fn(*args, relative_amplitude_range=(0.5, 0.1))
+
+
 # --------------------------------------------------------------------------- law_type
 @pytest.mark.parametrize(
     "name, cls",
