@@ -104,10 +104,6 @@ def batch_shape(osc: BeltOscillator) -> tuple[int, ...]:
         ) from None
 
 
-def is_batched(osc: BeltOscillator) -> bool:
-    return batch_shape(osc) != ()
-
-
 def flatten(osc: BeltOscillator, shape: tuple[int, ...]) -> BeltOscillator:
     """`osc` with every parameter broadcast to `shape` and flattened to one leading axis.
 

@@ -177,7 +177,6 @@ class _Spec:
                 raise ValueError("grid must be a tuple (xg, vg) of non-empty 1-D arrays")
             if not (np.all(np.isfinite(xg)) and np.all(np.isfinite(vg))):
                 raise ValueError("grid axes must be finite")
-            self.xg_in, self.vg_in = xg, vg
             if phys:
                 sc = osc.scales
                 xg = xg / float(sc.L)
@@ -286,12 +285,6 @@ class BasinMap(eqx.Module):
     def fraction(self, label: int) -> float:
         """Fraction of the states with `label` (0 if absent)."""
         return self.fractions.get(int(label), 0.0)
-
-    def _all_states(self) -> np.ndarray:
-        if self.kind == "grid":
-            X, Vv = np.meshgrid(self.xg, self.vg, indexing="ij")
-            return np.stack([X.ravel(), Vv.ravel()], -1)
-        return self.states
 
     @property
     def min_disturbance(self) -> float:
