@@ -410,13 +410,14 @@ _OLD_USES = re.compile(
 )
 
 
-def test_package_examples_and_docs_use_the_new_names():
+def test_package_examples_tests_and_docs_use_the_new_names():
     paths = [
         *PACKAGE.rglob("*.py"),
         *(ROOT / "examples").glob("*.py"),
         *(ROOT / "docs").rglob("*.md"),
     ]
-    paths.append(ROOT / "README.md")
+    paths += [p for p in (ROOT / "tests").glob("*.py") if p.name != "test_names.py"]
+    paths += [*(ROOT / "benchmarks").glob("*.py"), ROOT / "README.md"]
     found = []
     for path in sorted(paths):
         if path.name in ("__init__.py",) and path.parent.name in ("jaxfric", "plot"):

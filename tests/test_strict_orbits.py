@@ -57,7 +57,7 @@ def test_supercritical_cubic_cycle_amplitude_period_multiplier():
     D, V0 = 0.05, 0.5556
     mu = lambda w: k["mu0"] + k["k1"] * w + k["k2"] * w**2 + k["k3"] * w**3
     xs = mu(V0)
-    (c,) = jf.find_limit_cycles(osc, amplitudes=(0.02, 0.5))
+    (c,) = jf.find_limit_cycles(osc, amplitude_range=(0.02, 0.5))
     # first-order averaging A = sqrt(-4 K1 / (3 K3)) brackets the shooting search
     K1 = 2 * D + k["k1"] + 2 * k["k2"] * V0 + 3 * k["k3"] * V0**2
     A_av = math.sqrt(-4 * K1 / (3 * k["k3"]))
