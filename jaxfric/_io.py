@@ -10,6 +10,7 @@ attributes: the full parameter set (`parameters`, JSON text, plus flat `D`, `V0`
 from __future__ import annotations
 
 import datetime
+import importlib.metadata
 import json
 import os
 import platform
@@ -17,6 +18,7 @@ import shlex
 import sys
 import tempfile
 
+import jax
 import numpy as np
 
 from ._basins import DIVERGED, label_name, SLIDING_CYCLE, STEADY_SLIDING, STICK_SLIP, UNRESOLVED
@@ -26,8 +28,6 @@ FORMAT = "jaxfric-result/1"
 
 
 def _version() -> str:
-    import importlib.metadata
-
     try:
         return importlib.metadata.version("jaxfric")
     except importlib.metadata.PackageNotFoundError:  # running from a source tree
@@ -67,12 +67,7 @@ def provenance(*, command=None, spec=None, osc=None, kind: str) -> dict:
         "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "platform": f"{platform.platform()}; python {platform.python_version()}",
     }
-    try:
-        import jax
-
-        attrs["platform"] += f"; jax {jax.__version__} ({jax.default_backend()})"
-    except Exception:  # pragma: no cover - jax always present
-        pass
+    attrs["platform"] += f"; jax {jax.__version__} ({jax.default_backend()})"
     if osc is not None:
         p = oscillator_parameters(osc)
         attrs["parameters"] = json.dumps(p, allow_nan=False, default=_none_for_nan)
@@ -170,7 +165,7 @@ def basin_map_dataset(bm, **prov):
         stick_slip_period=_f(att.stick_slip.period),
         n_states=int(np.asarray(bm.labels).size),
         dt=_f(bm.info.get("dt", np.nan)),
-        t_max=_f(bm.info.get("t_max", np.nan)),
+        max_time=_f(bm.info.get("max_time", bm.info.get("t_max", np.nan))),
     )
     ds.attrs.update(attrs)
     return ds
@@ -334,7 +329,7 @@ def fit_dataset(fit, w=None, mu=None, *, speed_unit="m/s", **prov):
         dof=int(np.asarray(fit.dof)),
         n_points=int(np.asarray(fit.n_points)),
         condition_number=_f(fit.condition_number),
-        success=int(bool(np.asarray(fit.result) == 0)),
+        success=int(bool(np.all(np.asarray(fit.success)))),
     )
     for k, v in law.parameters().items():
         attrs[f"law_{k}"] = _f(v)

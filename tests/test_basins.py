@@ -4,10 +4,12 @@ checkpoint/resume, output format (float64)."""
 import json
 import os
 
+import jax
 import numpy as np
 import pytest
 
 import jaxfric as jf
+from jaxfric._basins._codes import label_name
 
 
 @pytest.fixture(scope="module")
@@ -32,7 +34,7 @@ def _section_states(osc, amps):
 def test_paper_d004_inside_steady_outside_stick_slip(paper04):
     osc, att = paper04
     # independent reference: the orbits engineer's shooting (Dopri8, Newton) for the cycle
-    (cyc,) = [c for c in jf.find_limit_cycles(osc, amplitudes=(0.02, 0.5)) if not c.touches_stick]
+    (cyc,) = [c for c in jf.find_limit_cycles(osc, amplitude_range=(0.02, 0.5)) if not c.touches_stick]
     A_ref = float(cyc.section_amplitude)
     assert not bool(cyc.stable)
     # averaging (THEORY eq. 18, closed form with I1) puts it near 0.24 too
@@ -59,7 +61,7 @@ def test_paper_d004_inside_steady_outside_stick_slip(paper04):
 
 def test_paper_d004_boundary_on_section_at_shooting_amplitude(paper04):
     osc, att = paper04
-    (cyc,) = [c for c in jf.find_limit_cycles(osc, amplitudes=(0.02, 0.5)) if not c.touches_stick]
+    (cyc,) = [c for c in jf.find_limit_cycles(osc, amplitude_range=(0.02, 0.5)) if not c.touches_stick]
     A_ref = float(cyc.section_amplitude)
     amps = np.linspace(0.05, 0.45, 201)  # resolution 0.002
     bm = jf.basins(osc, _section_states(osc, amps), attractors=att)
@@ -91,7 +93,7 @@ def test_supercritical_cubic_inside_goes_to_stable_cycle(cubic_super):
     osc, att = cubic_super
     st = osc.linear_stability()
     assert float(st.extended_damping) < 0  # unstable steady state
-    cycles = [c for c in jf.find_limit_cycles(osc, amplitudes=(0.02, 0.45)) if not c.touches_stick]
+    cycles = [c for c in jf.find_limit_cycles(osc, amplitude_range=(0.02, 0.45)) if not c.touches_stick]
     assert len(cycles) == 1 and bool(cycles[0].stable)
     A_ref = float(cycles[0].section_amplitude)
     (mine,) = att.cycles
@@ -120,7 +122,7 @@ def test_fast_equals_brute_force_on_grid(case, request):
 
 def test_fractions_samples_and_stderr(paper04):
     osc, att = paper04
-    s = jf.UniformSamples(n=400, x_range=(0.0, 0.55), v_range=(-0.3, 0.3), seed=3)
+    s = jf.UniformSamples(n=400, x_range=(0.0, 0.55), v_range=(-0.3, 0.3), key=jax.random.key(3))
     bm = jf.basins(osc, s, attractors=att)
     fr = bm.fractions
     assert sum(fr.values()) == pytest.approx(1.0, abs=1e-12)
@@ -192,7 +194,7 @@ def test_label_codes_and_names():
     assert jf.UNRESOLVED == -1
     codes = {jf.STEADY_SLIDING, jf.STICK_SLIP, jf.DIVERGED, jf.SLIDING_CYCLE, jf.UNRESOLVED}
     assert len(codes) == 5
-    assert jf.label_name(jf.SLIDING_CYCLE + 1) == "sliding cycle 1"
+    assert label_name(jf.SLIDING_CYCLE + 1) == "sliding cycle 1"
 
 
 def test_bad_inputs(paper04):

@@ -15,6 +15,7 @@ import subprocess
 import sys
 import textwrap
 
+import jax
 import numpy as np
 import pytest
 
@@ -160,7 +161,7 @@ def test_demo_quick_writes_every_figure_and_library_numbers(tmp_path):
 
     # the shooting and stick-slip numbers are the library's, called here independently
     osc = jf.BeltOscillator.paper_example(D=D)
-    cycles = jf.find_limit_cycles(osc, amplitudes=(0.01, 0.9 * float(osc.V0)))
+    cycles = jf.find_limit_cycles(osc, amplitude_range=(0.01, 0.9 * float(osc.V0)))
     assert len(s["limit_cycles"]) == len(cycles) == 1
     got, c = s["limit_cycles"][0], cycles[0]
     assert got["section_amplitude"] == pytest.approx(float(c.section_amplitude), rel=1e-12)
@@ -330,7 +331,7 @@ def test_basins_user_toml_physical_ranges_and_samples(tmp_path, capsys):
     capsys.readouterr()
     xg, vg = jf.basin_grid(osc, (2, 2))
     ref = jf.basins(osc, jf.UniformSamples(n=40, x_range=(xg[0], xg[-1]),
-                                           v_range=(vg[0], vg[-1]), seed=3))
+                                           v_range=(vg[0], vg[-1]), key=jax.random.key(3)))
     got = jf.open_result(out2 / "basins.nc")
     np.testing.assert_array_equal(got["labels"].values, ref.labels)
     assert got["labels"].dims == ("sample",)

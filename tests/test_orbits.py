@@ -171,7 +171,7 @@ def test_return_map_bad_input():
 # ----------------------------------------------------------------------------- sliding cycles
 def test_paper_example_unstable_cycle():
     osc = _paper(0.04)
-    cycles = jf.find_limit_cycles(osc, amplitudes=(0.01, 0.5))
+    cycles = jf.find_limit_cycles(osc, amplitude_range=(0.01, 0.5))
     assert len(cycles) == 1
     (c,) = cycles
     assert float(c.residual) < 1e-10
@@ -207,12 +207,12 @@ def test_paper_example_unstable_cycle():
 
 def test_no_cycle_below_hopf_border_exponential():
     """D = 0.03 < border: steady state unstable; averaging predicts no sliding cycle."""
-    assert jf.find_limit_cycles(_paper(0.03), amplitudes=(0.01, 0.5)) == ()
+    assert jf.find_limit_cycles(_paper(0.03), amplitude_range=(0.01, 0.5)) == ()
 
 
 def test_supercritical_cubic_stable_cycle():
     osc = _cubic(0.05)
-    (c,) = jf.find_limit_cycles(osc, amplitudes=(0.02, 0.5))
+    (c,) = jf.find_limit_cycles(osc, amplitude_range=(0.02, 0.5))
     assert 0.0 < float(c.multiplier) < 1.0
     assert bool(c.stable)
     assert float(c.residual) < 1e-10
@@ -343,10 +343,10 @@ def test_stick_slip_cycle_vs_simulate():
     ss = jf.stick_slip_cycle(osc)
     ye = osc.stick_exit_state()
     for k in (1, 5):
-        sol = jf.simulate(osc, ye, k * float(ss.period), dt=0.01, solver="dp5")
+        sol = jf.simulate(osc, ye, k * float(ss.period), dt=0.01, solver="dopri5")
         np.testing.assert_allclose(np.asarray(sol.y1), np.asarray(ye), rtol=0, atol=1e-9)
     # and it is not periodic with a slightly different period
-    sol = jf.simulate(osc, ye, float(ss.period) * (1 + 1e-3), dt=0.01, solver="dp5")
+    sol = jf.simulate(osc, ye, float(ss.period) * (1 + 1e-3), dt=0.01, solver="dopri5")
     assert np.max(np.abs(np.asarray(sol.y1) - np.asarray(ye))) > 1e-5
 
 
@@ -383,12 +383,12 @@ def test_float32_dtype_kept():
 
 def test_find_limit_cycles_bad_input():
     osc = _paper(0.04)
-    with pytest.raises(ValueError, match="amplitudes"):
-        jf.find_limit_cycles(osc, amplitudes=(0.0, 0.5))
-    with pytest.raises(ValueError, match="lo < hi|amplitudes"):
-        jf.find_limit_cycles(osc, amplitudes=(0.5, 0.1))
+    with pytest.raises(ValueError, match="amplitude_range"):
+        jf.find_limit_cycles(osc, amplitude_range=(0.0, 0.5))
+    with pytest.raises(ValueError, match="lo < hi|amplitude_range"):
+        jf.find_limit_cycles(osc, amplitude_range=(0.5, 0.1))
     with pytest.raises(ValueError, match="n must be"):
-        jf.find_limit_cycles(osc, amplitudes=(0.1, 0.5), n=1)
+        jf.find_limit_cycles(osc, amplitude_range=(0.1, 0.5), n=1)
     with pytest.raises(ValueError, match="unknown parameter"):
         jf.continue_cycles(osc, "E", amplitude=0.24)
     with pytest.raises(ValueError, match="direction"):
@@ -430,11 +430,11 @@ def test_return_map_is_the_cores_section_crossing():
     xs = osc.steady_state()
     A = jnp.asarray(AS)
     rm = jf.return_map(osc, A)
-    for solver, dt, tol in (("dop853", 0.05, 1e-12), ("rk4", 0.05, 1e-14)):
+    for solver, dt, tol in (("dopri8", 0.05, 1e-12), ("rk4", 0.05, 1e-14)):
         st = core.init_lanes(osc, xs + A, jnp.zeros_like(A))
         st = core.run_lanes(osc, st, 1e3, dt=dt, solver=solver, stop_at_section=True)
         assert np.all(np.asarray(st.stop) == core.STOP_SECTION)
-        if solver == "dop853":
+        if solver == "dopri8":
             np.testing.assert_allclose(np.asarray(st.xi - xs), np.asarray(rm.image), atol=tol)
             np.testing.assert_allclose(np.asarray(st.t), np.asarray(rm.period), atol=tol)
         else:

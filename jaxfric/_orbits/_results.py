@@ -7,6 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
+from .._deprecated import warn_deprecated
+
 
 # ----------------------------------------------------------------------------- result codes
 class ORBIT_RESULTS:
@@ -163,8 +165,8 @@ class StickSlipCycle(eqx.Module):
 
     @property
     def return_xi(self) -> Array:
-        """Where the orbit sticks again (`stick_position`; the name of the old
-        `StickSlipOrbit`)."""
+        """Deprecated name of `stick_position` (of the old `StickSlipOrbit`)."""
+        warn_deprecated("StickSlipCycle.return_xi is deprecated; use StickSlipCycle.stick_position")
         return self.stick_position
 
 
@@ -227,7 +229,7 @@ class NumericalBifurcationDiagram(eqx.Module):
     - `stick_slip`: a [`jaxfric.StickSlipBranch`][] over `parameter_grid`.
     - `parameter_grid`: the grid of the stick-slip branch and the averaged prediction.
     - `averaged`: the first-order averaging prediction (on a finer grid of the range), a
-      [`jaxfric.BifurcationDiagram`][] of `jaxfric.bifurcation_diagram` (`None` if unavailable).
+      [`jaxfric.AveragedBifurcationDiagram`][] of `jaxfric.averaged_bifurcation_diagram` (`None` if unavailable).
     - `linear_border`: the parameter value where the extended damping $K_1$ vanishes in the
       range (NaN if none).
     - `extended_damping`: $K_1 = 2D + \mu'(V_0)$ on `parameter_grid` (steady state stable where

@@ -13,9 +13,12 @@ from __future__ import annotations
 import argparse
 import math
 
+import jax
 import numpy as np
 
 import jaxfric as jf
+import jaxfric.plot as jp
+from jaxfric._basins._codes import label_name
 
 from . import _options as o
 
@@ -117,7 +120,10 @@ def states(args, osc, spec, *, reserved=()):
             axes[axis] = (lo / s, hi / s, k)
     if args.samples is not None:
         return jf.UniformSamples(
-            n=args.samples, x_range=axes["x"][:2], v_range=axes["v"][:2], seed=args.seed
+            n=args.samples,
+            x_range=axes["x"][:2],
+            v_range=axes["v"][:2],
+            key=jax.random.key(args.seed),
         )
     total = axes["x"][2] * axes["v"][2]
     if total > 2**31 - 1:
@@ -133,8 +139,6 @@ def n_states(st) -> int:
 
 def distributed(args) -> None:
     if args.coordinator is not None:
-        import jax
-
         jax.distributed.initialize(
             coordinator_address=args.coordinator,
             num_processes=args.num_processes,
@@ -174,7 +178,7 @@ def summary(bm, spec, args) -> dict:
         "kind": bm.kind,
         "n_states": int(np.asarray(bm.labels).size),
         "labels": {
-            jf.label_name(k): {"code": int(k), "fraction": fr[k], "stderr": se.get(k)} for k in fr
+            label_name(k): {"code": int(k), "fraction": fr[k], "stderr": se.get(k)} for k in fr
         },
         "min_disturbance": bm.min_disturbance,
         "min_disturbance_exact": bm.min_disturbance_exact,
@@ -201,8 +205,6 @@ def summary(bm, spec, args) -> dict:
 
 
 def figure(args, bm, osc):
-    import jaxfric.plot as jp  # imports pyplot: only after main() selected Agg
-
     fig, ax = jp.basin_map_figure(bm)
     if osc.scales is not None:
         jp.physical_axes(ax, osc)
@@ -210,8 +212,6 @@ def figure(args, bm, osc):
 
 
 def run(args) -> int:
-    import jax
-
     check_states(args)
     o.check_dpi(args)
     osc, spec = o.oscillator(args)

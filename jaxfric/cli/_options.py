@@ -17,7 +17,11 @@ import logging
 import math
 import os
 import sys
+import time
 import tomllib
+
+import matplotlib.pyplot as plt
+from tqdm import tqdm
 
 import jaxfric as jf
 from jaxfric import _io
@@ -240,17 +244,6 @@ def _flag_layer(args) -> dict:
             raise CliError(f"--law-param {k}: expected a number, got {v!r}") from None
         layer["law"][k] = _number(f"--law-param {k}", x)
     return layer
-
-
-def has_spec(args) -> bool:
-    """Whether any specification flag was given."""
-    if getattr(args, "preset", None) or getattr(args, "config", None):
-        return True
-    if getattr(args, "old_preset", None) or getattr(args, "old_example", None):
-        return True
-    if any(getattr(args, k, None) is not None for k in UNITS):
-        return True
-    return bool(getattr(args, "law_param", None)) or getattr(args, "law", None) is not None
 
 
 def resolve(
@@ -499,8 +492,6 @@ class Outputs:
         return _io.write_json(data, self.path(name), overwrite=True)
 
     def figure(self, fig, name: str) -> str:
-        import matplotlib.pyplot as plt
-
         p = self.path(name)
         fig.savefig(p, dpi=self.args.dpi)
         plt.close(fig)
@@ -525,8 +516,6 @@ def progress_enabled(args) -> bool:
 
 def bar(args, total, desc: str, unit: str = "it"):
     """A tqdm bar on stderr (disabled when stderr is not a terminal or with --quiet)."""
-    from tqdm import tqdm
-
     return tqdm(
         total=total,
         desc=desc,
@@ -540,8 +529,6 @@ def bar(args, total, desc: str, unit: str = "it"):
 @contextlib.contextmanager
 def phase(args, desc: str):
     """A one-step bar (elapsed time) around a library call without a progress hook."""
-    import time
-
     t0 = time.perf_counter()
     log.debug("%s ...", desc)
     with bar(args, 1, desc, unit="phase") as b:
