@@ -4,6 +4,7 @@ Public API; implementation lives in the private modules.
 """
 
 import importlib.metadata
+import warnings as _warnings
 
 from ._averaging import (
     amplitude_rate as amplitude_rate,
@@ -66,6 +67,15 @@ from ._basins import (
     UNRESOLVED as UNRESOLVED,
 )
 from ._cache import enable_compilation_cache as enable_compilation_cache
+# result codes and labels (equinox enumerations with messages)
+from ._enum import (
+    BASIN_LABELS as BASIN_LABELS,
+    CYCLE_VALIDITY as CYCLE_VALIDITY,
+    MODE as MODE,
+    PORTRAIT as PORTRAIT,
+    QUADRANT as QUADRANT,
+    RESULTS as RESULTS,
+)
 from ._fit import (
     compare_laws as compare_laws,
     fit_friction as fit_friction,
@@ -99,7 +109,6 @@ from ._integrate import (
     init_lanes as init_lanes,
     lane_step as lane_step,
     LaneState as LaneState,
-    RESULTS as RESULTS,
     RK4 as RK4,
     rk_step as rk_step,
     SaveAt as SaveAt,
@@ -123,7 +132,6 @@ from ._orbits import (
     LimitCycle as LimitCycle,
     numerical_bifurcation_diagram as numerical_bifurcation_diagram,
     NumericalBifurcationDiagram as NumericalBifurcationDiagram,
-    ORBIT_RESULTS as ORBIT_RESULTS,
     return_map as return_map,
     ReturnMap as ReturnMap,
     stick_slip_branch as stick_slip_branch,
@@ -142,3 +150,20 @@ try:
     __version__ = importlib.metadata.version("jaxfric")
 except importlib.metadata.PackageNotFoundError:  # running from a source tree
     __version__ = "0.0.0+unknown"
+
+
+# Deprecated names of the result-code vocabulary (one release; each use warns). To be merged into
+# the package's one deprecation table when there is one.
+_ENUM_ALIASES = {"ORBIT_RESULTS": (RESULTS, "jaxfric.RESULTS")}
+
+
+def __getattr__(name):
+    if name in _ENUM_ALIASES:
+        obj, new = _ENUM_ALIASES[name]
+        _warnings.warn(
+            f"jaxfric.{name} is deprecated; use {new} (removed in 0.3)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return obj
+    raise AttributeError(f"module 'jaxfric' has no attribute {name!r}")

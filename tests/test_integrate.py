@@ -124,7 +124,7 @@ def test_against_event_driven_reference(D):
     t_save = np.array([0.0, 1.3, 57.25, 150.0, 300.0])
     sol = jf.simulate(osc, jnp.asarray(y0), 300.0, saveat=jf.SaveAt(ts=jnp.asarray(t_save)))
     sol5 = jf.simulate(osc, jnp.asarray(y0), 300.0, solver="dp5")
-    assert np.all(np.asarray(sol.result) == jf.RESULTS.success)
+    assert np.all(sol.result == jf.RESULTS.successful) and np.all(sol.success)
     total_sticks = 0
     for i in range(len(y0)):
         y_ref, ts_ref, ns_ref, out = reference(p["D"], p["V0"], p["law"], y0[i], 300.0, t_save)
@@ -361,7 +361,7 @@ def test_batched_equals_looped_and_chunked():
         assert int(one.n_sticks) == int(full.n_sticks[i])
     # batch shape is kept
     grid = jf.simulate(osc, jnp.asarray(y0).reshape(7, 1, 2), 20.0, saveat=ts)
-    assert grid.ys.shape == (7, 1, 2, 2) and grid.result.shape == (7, 1)
+    assert grid.ys.shape == (7, 1, 2, 2) and jf.RESULTS.code(grid.result).shape == (7, 1)
     np.testing.assert_allclose(
         np.asarray(grid.y1).reshape(7, 2), np.asarray(full.y1), rtol=1e-13, atol=1e-13
     )
@@ -384,7 +384,7 @@ def test_two_devices_equal_one():
         for x, y in ((a, b), (a, c)):
             np.testing.assert_allclose(np.asarray(x.y1), np.asarray(y.y1), rtol=1e-13, atol=1e-13)
             np.testing.assert_array_equal(np.asarray(x.n_sticks), np.asarray(y.n_sticks))
-            np.testing.assert_array_equal(np.asarray(x.result), np.asarray(y.result))
+            np.testing.assert_array_equal(jf.RESULTS.code(x.result), jf.RESULTS.code(y.result))
         print("OK", int(a.n_sticks.sum()))
         """
     )
@@ -417,7 +417,7 @@ def test_float32_preserved():
     s64 = jf.simulate(osc, jnp.asarray(y0), 20.0, saveat=jf.SaveAt(ts=jnp.array([10.0, 20.0])))
     assert s32.ys.dtype == jnp.float32 and s32.y1.dtype == jnp.float32
     assert s32.ts.dtype == jnp.float32 and s32.first_stick_time.dtype == jnp.float32
-    assert np.all(np.asarray(s32.result) == 0)
+    assert np.all(s32.result == jf.RESULTS.successful)
     np.testing.assert_array_equal(np.asarray(s32.n_sticks), np.asarray(s64.n_sticks))
     # with the compensated float32 clock what is left is the round-off of the state updates,
     # ~ sqrt(n_steps) eps32 |y| ~ 5e-6 over 2000 steps (2e-5 allows a factor 4). An
@@ -492,14 +492,14 @@ def test_result_codes_and_throw():
     osc = paper_osc(0.03)
     y0 = jnp.array([[0.3, 0.1], [-0.2, 0.0]])
     sol = jf.simulate(osc, y0, 20.0, max_steps=50)
-    assert np.all(np.asarray(sol.result) == jf.RESULTS.max_steps_reached)
+    assert np.all(sol.result == jf.RESULTS.max_steps_reached)
     with pytest.raises(RuntimeError, match="max_steps"):
         jf.simulate(osc, y0, 20.0, max_steps=50, throw=True)
     # RK4 with dt = 3 is unstable for the oscillator: the state overflows to inf
     bad = jf.simulate(osc, jnp.array([[10.0, 3.0]]), 9000.0, dt=3.0, switch="smooth", eps=0.1)
-    assert int(bad.result[0]) == jf.RESULTS.nonfinite
+    assert jf.RESULTS.name_of(bad.result) == ["nonfinite"]
     assert np.all(np.isfinite(np.asarray(bad.y1)))  # frozen at the last finite state
-    assert jf.RESULTS.name(2) == "nonfinite"
+    assert jf.RESULTS.name(jf.RESULTS.nonfinite) == "nonfinite"
 
 
 @pytest.mark.parametrize(

@@ -80,7 +80,7 @@ def test_return_map_vs_scipy():
     rm = jf.return_map(osc, jnp.asarray(AS))
     for i, A in enumerate(AS):
         P_ref, T_ref = _scipy_return(osc, A)
-        assert int(rm.result[i]) == 0
+        assert jf.RESULTS.name_of(rm.result)[i] == "successful"
         assert abs(float(rm.image[i]) - P_ref) < 1e-10
         assert abs(float(rm.period[i]) - T_ref) < 1e-9
 
@@ -175,7 +175,7 @@ def test_paper_example_unstable_cycle():
     assert len(cycles) == 1
     (c,) = cycles
     assert float(c.residual) < 1e-10
-    assert int(c.result) == 0
+    assert bool(c.result == jf.RESULTS.successful)
     assert float(c.multiplier) > 1.0
     assert not bool(c.stable)
     assert not bool(c.touches_stick)
@@ -294,7 +294,7 @@ def test_stick_slip_cycle_paper_D003():
     osc = _paper(0.03)
     ss = jf.stick_slip_cycle(osc)
     assert bool(ss.exists)
-    assert int(ss.result) == 0
+    assert bool(ss.result == jf.RESULTS.successful)
     t_slip, t_stick, xi_c = _scipy_stick_slip(osc)
     assert float(ss.slip_time) == pytest.approx(t_slip, abs=1e-9)
     assert float(ss.stick_time) == pytest.approx(t_stick, abs=1e-9)
@@ -355,7 +355,7 @@ def test_stick_slip_decays_for_supercritical_cubic():
     osc = _cubic(0.05)
     ss = jf.stick_slip_cycle(osc)
     assert not bool(ss.exists)
-    assert int(ss.result) == orb.ORBIT_RESULTS.decayed
+    assert bool(ss.result == jf.RESULTS.decayed)
     assert np.isnan(float(ss.period))
 
 

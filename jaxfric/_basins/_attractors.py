@@ -46,7 +46,8 @@ from .._integrate import (
     STOP_SECTION,
     STOP_STICK,
 )
-from .._orbits import find_limit_cycles, LimitCycle, ORBIT_RESULTS, StickSlipCycle
+from .._enum import RESULTS as _RESULTS
+from .._orbits import find_limit_cycles, LimitCycle, StickSlipCycle
 from .._orbits._search import polish_multisection, sign_changes
 from .._oscillator import BeltOscillator
 from ._classify import label_states, MAX_CYCLES, Tables
@@ -546,7 +547,7 @@ def _cycle_result(xs, c, mult, stable, label, resid, trace):
         touches_stick=False,
         residual=float(resid),
         section_state=np.array([xs + float(c), 0.0]),
-        result=int(ORBIT_RESULTS.success),
+        result=_RESULTS.successful,
         label=int(label),
         orbit=orbit,
     )
@@ -569,11 +570,11 @@ def _stick_slip_result(osc, tr, exists, fate, x_exit, V0):
         stick_time = (x_exit - x_hit) / V0
         orbit = np.concatenate([orbit, [[x_hit, V0], [x_exit, V0]]])
         period = slip_time + stick_time
-        result = ORBIT_RESULTS.success
+        result = _RESULTS.successful
     else:
         x_hit = slip_time = stick_time = period = nan
         sliding = fate == STEADY_SLIDING or fate >= SLIDING_CYCLE
-        result = ORBIT_RESULTS.decayed if sliding else ORBIT_RESULTS.no_return
+        result = _RESULTS.decayed if sliding else _RESULTS.no_return
     xi_o = orbit[:, 0] if len(orbit) else np.array([nan])
     v_o = orbit[:, 1] if len(orbit) else np.array([nan])
     return StickSlipCycle(
@@ -590,7 +591,7 @@ def _stick_slip_result(osc, tr, exists, fate, x_exit, V0):
         amplitude=float(np.max(np.abs(v_o))),
         position_amplitude=0.5 * float(np.max(xi_o) - np.min(xi_o)),
         n_reversals=nrev,
-        result=int(result),
+        result=result,
         fate=int(fate),
         orbit=orbit,
         section_amplitude=A_e,

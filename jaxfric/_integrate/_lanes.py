@@ -8,6 +8,7 @@ import jax.lax as lax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike
 
+from .._enum import RESULTS as _RESULTS
 from .._oscillator import BeltOscillator
 from ._field import _smooth_accel
 
@@ -17,38 +18,17 @@ STICK = 0
 SLIP_BACKWARD = -1
 
 
-class _Results:
-    """Per-trajectory result codes of [`jaxfric.simulate`][] (plain ints).
+class _Codes:
+    """Integer result codes of the lanes (`LaneState.result`, int32 inside the loops): the
+    codes of the [`jaxfric.RESULTS`][] items (`Solution.result` wraps them as items)."""
 
-    - `success = 0`: reached `t1`.
-    - `max_steps_reached = 1`: the loop stopped after `max_steps` iterations before `t1`.
-    - `nonfinite = 2`: the state became non-finite (the lane is frozen at its last finite state).
-    """
-
-    success = 0
-    max_steps_reached = 1
-    nonfinite = 2
-
-    names = {0: "success", 1: "max_steps_reached", 2: "nonfinite"}
-    messages = {
-        0: "success",
-        1: "the maximum number of loop iterations (max_steps) was reached before t1",
-        2: "the state became non-finite (NaN or inf); the trajectory diverged",
-    }
-
-    def name(self, code: int) -> str:
-        """The name of a result code."""
-        return self.names[int(code)]
-
-    def message(self, code: int) -> str:
-        """A human-readable message for a result code."""
-        return self.messages[int(code)]
-
-    def __repr__(self):
-        return "RESULTS(" + ", ".join(f"{v}={k}" for k, v in self.names.items()) + ")"
+    success = _RESULTS.code(_RESULTS.successful)
+    max_steps_reached = _RESULTS.code(_RESULTS.max_steps_reached)
+    nonfinite = _RESULTS.code(_RESULTS.nonfinite)
 
 
-RESULTS = _Results()
+# internal int codes (the public enumeration is jaxfric._enum.RESULTS)
+RESULTS = _Codes()
 
 
 

@@ -15,6 +15,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike
 
 from .._checks import is_concrete
+from .._enum import EnumerationItem, RESULTS as _RESULTS
 from .._oscillator import BeltOscillator, check_state
 from ._base import AbstractSwitch
 from ._exact import ExactSwitch
@@ -204,7 +205,8 @@ class Solution(eqx.Module):
       stick). For the smoothed switch: the first step end inside the band `|w| < eps`.
     - `n_sticks`: `(...,)` number of stick phases (band entries for the smoothed switch).
     - `n_steps`: `(...,)` accepted steps (stick phases and event sub-steps included).
-    - `result`: `(...,)` int32 [`jaxfric.RESULTS`][] codes.
+    - `result`: a [`jaxfric.RESULTS`][] item of shape `(...,)` (`successful`,
+      `max_steps_reached`, `nonfinite`); `jf.RESULTS.name_of(sol.result)` gives the names.
     - `t0`, `t1`: the time span.
     """
 
@@ -216,14 +218,14 @@ class Solution(eqx.Module):
     first_stick_time: Array
     n_sticks: Array
     n_steps: Array
-    result: Array
+    result: EnumerationItem
     t0: Array
     t1: Array
 
     @property
     def success(self) -> Array:
-        """Boolean array: `result == RESULTS.success`."""
-        return self.result == RESULTS.success
+        """Boolean array: `result == RESULTS.successful`."""
+        return self.result == _RESULTS.successful
 
     def physical_ts(self, osc: BeltOscillator) -> Array:
         """Save times in seconds (needs an oscillator built by `from_physical`)."""
@@ -359,6 +361,20 @@ def _solve_chunk(osc, xi0, v0, t0, t1, dt, ts, eps, config: _Config, n_devices: 
     return f(osc, xi0, v0, t0, t1, dt, ts, eps)
 
 
+def _forward_mode(*args) -> bool:
+    """Some input carries forward-mode (JVP) tangents: the checkpointed loop (a custom_vjp)
+    cannot be differentiated forwards, so `simulate` then picks the `"lax"` loop. Reverse mode
+    (`jax.vjp`, `jax.grad`) traces with linearize tracers, not JVP tracers; batch tracers are
+    unwrapped to the tracer they batch."""
+    for leaf in jax.tree.leaves(args):
+        x = leaf
+        while isinstance(x, jax.core.Tracer):
+            if type(x).__name__ == "JVPTracer":
+                return True
+            x = getattr(x, "val", None)
+    return False
+
+
 def _float_dtype(y0, osc):
     y0 = jnp.asarray(y0)
     if jnp.issubdtype(y0.dtype, jnp.floating):
@@ -390,7 +406,7 @@ def simulate(
     saveat: SaveAt | None = None,
     chunk_size: int | None = None,
     max_steps: int | None = None,
-    kind: str = "checkpointed",
+    kind: str | None = None,
     devices: int | None = None,
     max_event_iterations: int = 16,
     throw: bool = False,
@@ -423,8 +439,12 @@ def simulate(
       by chunk (memory bounded by one chunk), each chunk sharded over the devices.
     - `max_steps`: cap on loop iterations per chunk (default: about twice the number of steps,
       plus room for events); lanes that do not reach `t1` get `RESULTS.max_steps_reached`.
-    - `kind`: loop kind of `equinox.internal.while_loop`: `"checkpointed"` (default; supports
-      reverse-mode `jax.grad`) or `"lax"` (supports forward-mode `jax.jvp`/`jax.jacfwd`).
+    - `kind`: loop kind of `equinox.internal.while_loop`: `"checkpointed"` (reverse mode,
+      `jax.grad`/`jax.jacrev`), `"lax"` (forward mode, `jax.jvp`/`jax.jacfwd`) or `"bounded"`
+      (both). Default `None`: `"lax"` when an input carries forward-mode tangents (under
+      `jax.jvp`/`jax.jacfwd`, also inside `jax.vmap`), else `"checkpointed"`; so both
+      `jax.jacfwd` and `jax.jacrev` work with the defaults. Under `jax.jacfwd(jax.jit(f))` the
+      tangents are invisible at trace time: pass `kind="lax"` there.
     - `devices`: number of `jax.devices()` to shard over (default: all).
     - `max_event_iterations`: cap on Newton iterations per event.
     - `throw`: raise a `RuntimeError` (outside jit) if any trajectory failed.
@@ -443,6 +463,8 @@ def simulate(
         raise TypeError(f"osc must be a jaxfric.BeltOscillator, got {type(osc).__name__}")
     if switch not in ("exact", "smooth"):
         raise ValueError(f"switch must be 'exact' or 'smooth', got {switch!r}")
+    if kind is None:
+        kind = "lax" if _forward_mode(osc, y0, eps) else "checkpointed"
     if kind not in ("checkpointed", "lax", "bounded"):
         raise ValueError(f"kind must be 'checkpointed', 'lax' or 'bounded', got {kind!r}")
     tab = get_solver(solver)
@@ -551,19 +573,19 @@ def simulate(
         first_stick_time=out["first_stick_time"].reshape(batch_shape),
         n_sticks=out["n_sticks"].reshape(batch_shape),
         n_steps=out["n_steps"].reshape(batch_shape),
-        result=out["result"].reshape(batch_shape),
+        result=_RESULTS.from_code(out["result"].reshape(batch_shape)),
         t0=t0a,
         t1=t1a,
     )
     if throw:
-        res = sol.result
+        res = out["result"]
         if is_concrete(res):
             bad = np.asarray(res).ravel()
             bad = bad[bad != RESULTS.success]
             if bad.size:
                 raise RuntimeError(
                     f"simulate: {bad.size} trajectory(ies) failed; first: "
-                    f"{RESULTS.message(int(bad[0]))} (code {int(bad[0])})"
+                    f"{_RESULTS.name_of(int(bad[0]))}: {_RESULTS.message_of(int(bad[0]))}"
                 )
         else:
             sol = eqx.error_if(

@@ -48,7 +48,6 @@ from ._results import (
     CycleBranch as CycleBranch,
     LimitCycle as LimitCycle,
     NumericalBifurcationDiagram as NumericalBifurcationDiagram,
-    ORBIT_RESULTS as ORBIT_RESULTS,
     ReturnMap as ReturnMap,
     StickSlipBranch as StickSlipBranch,
     StickSlipCycle as StickSlipCycle,

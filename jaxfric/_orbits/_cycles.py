@@ -14,7 +14,8 @@ from jaxtyping import ArrayLike
 
 from .._checks import check_positive, check_range
 from .._oscillator import BeltOscillator
-from ._results import LimitCycle, ORBIT_RESULTS, ReturnMap
+from .._enum import RESULTS
+from ._results import LimitCycle, ReturnMap
 from ._return_map import _return_map_impl, return_map
 from ._search import polish_newton, sign_changes
 from ._section import (
@@ -110,7 +111,7 @@ def limit_cycle(
     cyc = eqx.tree_at(
         lambda c: c.result,
         cyc,
-        jnp.where(bad & (cyc.result == 0), ORBIT_RESULTS.no_return, cyc.result),
+        RESULTS.where(bad & (cyc.result == RESULTS.successful), RESULTS.no_return, cyc.result),
     )
     if jnp.ndim(amplitude) == 0:
         cyc = jax.tree.map(lambda x: x[0], cyc)
@@ -174,7 +175,7 @@ def find_limit_cycles(
         derivative=True,
     )
     F = np.asarray(rm.image) - grid
-    okg = np.asarray(rm.result) == ORBIT_RESULTS.success
+    okg = np.asarray(rm.result == RESULTS.successful)
     idx = sign_changes(grid, F, okg)
     if not idx:
         return ()
@@ -188,7 +189,7 @@ def find_limit_cycles(
     for i in range(k):
         c = jax.tree.map(lambda x: x[i], cyc)
         A = float(c.section_amplitude)
-        if int(c.result) != 0 or not (a[i] - 1e-9 <= A <= b[i] + 1e-9):
+        if not bool(c.result == RESULTS.successful) or not (a[i] - 1e-9 <= A <= b[i] + 1e-9):
             continue
         if not include_touching and bool(c.touches_stick):
             continue

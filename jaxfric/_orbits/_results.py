@@ -7,25 +7,23 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
+from .._enum import EnumerationItem, RESULTS
+
 
 # ----------------------------------------------------------------------------- result codes
-class ORBIT_RESULTS:
-    """Integer result codes of the orbit computations (per lane, inside jit).
+class _Codes:
+    """Integer codes of the orbit outcomes inside jit (per lane); the result Modules wrap them
+    as [`jaxfric.RESULTS`][] items: `successful` (the event that ends the computation was
+    reached: return to the section; for the stick-slip cycle, the motion stuck again),
+    `no_return`, `nonfinite`, `decayed`."""
 
-    - `success = 0`: the event that ends the computation was reached (return to the section;
-      for the stick-slip cycle: the motion stuck again).
-    - `no_return = 1`: no return within `max_time` (e.g. a node-type steady state, or a
-      diverging orbit).
-    - `nonfinite = 2`: the state became NaN/inf.
-    - `decayed = 3`: (stick-slip cycle) the exit orbit's section amplitude decreased without
-      sticking again: it decays to a sliding attractor, the stick-slip cycle does not exist.
-    """
+    success = RESULTS.code(RESULTS.successful)
+    no_return = RESULTS.code(RESULTS.no_return)
+    nonfinite = RESULTS.code(RESULTS.nonfinite)
+    decayed = RESULTS.code(RESULTS.decayed)
 
-    success = 0
-    no_return = 1
-    nonfinite = 2
-    decayed = 3
-    names = {0: "success", 1: "no_return", 2: "nonfinite", 3: "decayed"}
+
+ORBIT_CODES = _Codes()
 
 
 # ----------------------------------------------------------------------------- return map
@@ -44,7 +42,8 @@ class ReturnMap(eqx.Module):
     - `touches_stick`: the orbit reaches $w = 0$ ($\xi' \ge V_0$) before returning; the sliding
       map is then only the analytic continuation of the smooth forward-sliding flow, not the
       motion of the oscillator.
-    - `result`: [`jaxfric.ORBIT_RESULTS`][] code (0 = returned).
+    - `result`: a [`jaxfric.RESULTS`][] item (`successful` = returned, `no_return`,
+      `nonfinite`).
     - `derivative`: $P'(A)$ (forward-mode autodiff) if requested, else `None`.
     """
 
@@ -54,13 +53,13 @@ class ReturnMap(eqx.Module):
     velocity_max: Array
     velocity_min: Array
     touches_stick: Array
-    result: Array
+    result: EnumerationItem
     derivative: Array | None = None
 
     @property
     def valid(self) -> Array:
         """Returned to the section without touching $w = 0$."""
-        return (self.result == ORBIT_RESULTS.success) & ~self.touches_stick
+        return (self.result == RESULTS.successful) & ~self.touches_stick
 
     @property
     def velocity_amplitude(self) -> Array:
@@ -84,7 +83,8 @@ class LimitCycle(eqx.Module):
       it is caught by stick-slip, the paper's cond. 3).
     - `residual`: $|P(A^*) - A^*|$.
     - `section_state`: the state $(\xi_S + A^*, 0)$ on the cycle.
-    - `result`: `ORBIT_RESULTS` code of the final return-map evaluation (0 = ok).
+    - `result`: [`jaxfric.RESULTS`][] item of the final return-map evaluation and the Newton
+      iteration (`successful`, `no_return`, `nonfinite`).
     - `label`: the basin label of the cycle when it comes from [`jaxfric.find_attractors`][]
       (`SLIDING_CYCLE + k` for the k-th stable cycle, -2 for an unstable one); else `None`.
     - `orbit`: `(n, 2)` states $(\xi, \xi')$ over one period (for plots and the basin
@@ -105,7 +105,7 @@ class LimitCycle(eqx.Module):
     touches_stick: Array
     residual: Array
     section_state: Array
-    result: Array
+    result: EnumerationItem
     label: int | None = None
     orbit: Array | None = None
 
@@ -130,7 +130,7 @@ class StickSlipCycle(eqx.Module):
     - `amplitude`: $\max |\xi'|$ over the cycle (velocity amplitude, comparable to
       `LimitCycle.velocity_amplitude`); `position_amplitude`: $(\xi_{max} - \xi_{min}) / 2$.
     - `n_reversals`: number of slip reversals ($w = 0$ without sticking) on the way.
-    - `result`: [`jaxfric.ORBIT_RESULTS`][] code: `success` (sticks again), `decayed`,
+    - `result`: a [`jaxfric.RESULTS`][] item: `successful` (sticks again), `decayed`,
       `no_return` (horizon `max_time` reached), `nonfinite`.
     - `section_amplitude`: $\xi - \xi_S$ at the exit orbit's first crossing of $\Sigma$ (from
       [`jaxfric.find_attractors`][]; `None` otherwise).
@@ -156,7 +156,7 @@ class StickSlipCycle(eqx.Module):
     amplitude: Array
     position_amplitude: Array
     n_reversals: Array
-    result: Array
+    result: EnumerationItem
     fate: int | None = None
     orbit: Array | None = None
     section_amplitude: Array | None = None

@@ -14,7 +14,8 @@ from jaxtyping import ArrayLike
 from .._checks import is_concrete
 from .._integrate import _C_SLIP, _C_SLIP_END, _cast_osc, active_lanes, RESULTS, STOP_SECTION
 from .._oscillator import BeltOscillator
-from ._results import ORBIT_RESULTS, ReturnMap
+from .._enum import RESULTS as _RESULTS
+from ._results import ORBIT_CODES, ReturnMap
 from ._section import (
     default_dt,
     ForwardSlidingSwitch,
@@ -96,8 +97,8 @@ def _return_map_impl(osc, A, dt, max_steps, solver):
     vmin = jnp.where(has[1], jnp.minimum(V[1], c["vlo"]), c["vlo"])
     result = jnp.where(
         bad,
-        ORBIT_RESULTS.nonfinite,
-        jnp.where(ok, ORBIT_RESULTS.success, ORBIT_RESULTS.no_return),
+        ORBIT_CODES.nonfinite,
+        jnp.where(ok, ORBIT_CODES.success, ORBIT_CODES.no_return),
     ).astype(jnp.int32)
     nan = jnp.asarray(jnp.nan, dtype)
     image = jnp.where(ok, st.xi, nan)
@@ -160,6 +161,6 @@ def return_map(
         velocity_max=vmax,
         velocity_min=vmin,
         touches_stick=touched,
-        result=result,
+        result=_RESULTS.from_code(result),
         derivative=der,
     )

@@ -23,7 +23,8 @@ from .._integrate import (
     SLIP_FORWARD,
 )
 from .._oscillator import BeltOscillator
-from ._results import ORBIT_RESULTS, StickSlipBranch, StickSlipCycle
+from .._enum import RESULTS
+from ._results import ORBIT_CODES, StickSlipBranch, StickSlipCycle
 from ._section import (
     default_dt,
     lane_shape,
@@ -68,7 +69,7 @@ def _stick_slip_impl(osc, dt, max_steps, solver):
     c0 = dict(
         st=st0,
         done=ifalse,
-        status=jnp.full(shape, ORBIT_RESULTS.no_return, jnp.int32),
+        status=jnp.full(shape, ORBIT_CODES.no_return, jnp.int32),
         Aprev=inf,
         A_first=nan,
         ncross=jnp.zeros(shape, jnp.int32),
@@ -128,11 +129,11 @@ def _stick_slip_impl(osc, dt, max_steps, solver):
         vlo = jnp.where(ev_ext, jnp.minimum(vlo, ve), vlo)
         status = jnp.where(
             bad,
-            ORBIT_RESULTS.nonfinite,
+            ORBIT_CODES.nonfinite,
             jnp.where(
                 sticks,
-                ORBIT_RESULTS.success,
-                jnp.where(decays, ORBIT_RESULTS.decayed, c["status"]),
+                ORBIT_CODES.success,
+                jnp.where(decays, ORBIT_CODES.decayed, c["status"]),
             ),
         )
         return dict(
@@ -152,7 +153,7 @@ def _stick_slip_impl(osc, dt, max_steps, solver):
         )
 
     c = lax.while_loop(cond, body, c0)
-    exists = c["status"] == ORBIT_RESULTS.success
+    exists = c["status"] == ORBIT_CODES.success
     t_stick = jnp.where(exists, (xe - c["xc"]) / V0, nan)
     t_slip = jnp.where(exists, c["tslip"], nan)
     return dict(
@@ -167,7 +168,7 @@ def _stick_slip_impl(osc, dt, max_steps, solver):
         velocity_min=c["vlo"],
         velocity_max=c["vhi"],
         n_reversals=c["nrev"],
-        result=c["status"],
+        result=RESULTS.from_code(c["status"]),
         section_amplitude=c["A_first"],
     )
 
