@@ -67,7 +67,6 @@ from ._basins import (
     UNRESOLVED as UNRESOLVED,
 )
 from ._cache import enable_compilation_cache as enable_compilation_cache
-# result codes and labels (equinox enumerations with messages)
 from ._enum import (
     BASIN_LABELS as BASIN_LABELS,
     CYCLE_VALIDITY as CYCLE_VALIDITY,

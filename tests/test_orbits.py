@@ -12,7 +12,6 @@ import scipy.optimize
 import scipy.special
 
 import jaxfric as jf
-from jaxfric import _orbits as orb
 
 
 # ----------------------------------------------------------------------------- helpers

@@ -35,6 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._checks import is_concrete
+from .._enum import RESULTS as _RESULTS
 from .._integrate import (
     _C_REVERSE,
     _cast_osc,
@@ -46,7 +47,6 @@ from .._integrate import (
     STOP_SECTION,
     STOP_STICK,
 )
-from .._enum import RESULTS as _RESULTS
 from .._orbits import find_limit_cycles, LimitCycle, StickSlipCycle
 from .._orbits._search import polish_multisection, sign_changes
 from .._oscillator import BeltOscillator

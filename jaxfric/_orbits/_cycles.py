@@ -13,8 +13,8 @@ import optimistix as optx
 from jaxtyping import ArrayLike
 
 from .._checks import check_positive, check_range
-from .._oscillator import BeltOscillator
 from .._enum import RESULTS
+from .._oscillator import BeltOscillator
 from ._results import LimitCycle, ReturnMap
 from ._return_map import _return_map_impl, return_map
 from ._search import polish_newton, sign_changes

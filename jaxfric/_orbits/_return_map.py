@@ -12,9 +12,9 @@ import numpy as np
 from jaxtyping import ArrayLike
 
 from .._checks import is_concrete
+from .._enum import RESULTS as _RESULTS
 from .._integrate import _C_SLIP, _C_SLIP_END, _cast_osc, active_lanes, RESULTS, STOP_SECTION
 from .._oscillator import BeltOscillator
-from .._enum import RESULTS as _RESULTS
 from ._results import ORBIT_CODES, ReturnMap
 from ._section import (
     default_dt,

@@ -7,6 +7,7 @@ import jax.lax as lax
 import jax.numpy as jnp
 from jaxtyping import ArrayLike
 
+from .._enum import RESULTS
 from .._integrate import (
     _C_NONFINITE,
     _C_REVERSE,
@@ -23,7 +24,6 @@ from .._integrate import (
     SLIP_FORWARD,
 )
 from .._oscillator import BeltOscillator
-from .._enum import RESULTS
 from ._results import ORBIT_CODES, StickSlipBranch, StickSlipCycle
 from ._section import (
     default_dt,
