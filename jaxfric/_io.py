@@ -49,7 +49,7 @@ def oscillator_parameters(osc) -> dict:
     }
     sc = getattr(osc, "scales", None)
     if sc is not None:
-        out["physical"] = {k: _f(v) for k, v in sc.summary().items()}
+        out["physical"] = {k: _f(v) for k, v in sc.to_dict().items()}
     return out
 
 
@@ -334,7 +334,7 @@ def fit_dataset(fit, w=None, mu=None, *, speed_unit="m/s", **prov):
         dof=int(np.asarray(fit.dof)),
         n_points=int(np.asarray(fit.n_points)),
         condition_number=_f(fit.condition_number),
-        success=int(bool(np.asarray(fit.result) == 0)),
+        success=int(bool(np.all(np.asarray(fit.success)))),
     )
     for k, v in law.parameters().items():
         attrs[f"law_{k}"] = _f(v)

@@ -9,6 +9,8 @@ with stick ($w = 0$) while $|\xi + 2 D V_0| \le \mu(0)$.
 
 from __future__ import annotations
 
+import warnings
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -16,10 +18,12 @@ import numpy as np
 from jaxtyping import Array, ArrayLike
 
 from ._checks import check_finite, check_positive, is_concrete
+from ._enum import EnumerationItem, PORTRAIT
 from ._friction import _float_array, AbstractFrictionLaw, ExponentialDecay
+from ._report import ResultModule
 
 
-class Scales(eqx.Module):
+class Scales(ResultModule):
     r"""Physical parameters and the scales of the dimensionless form.
 
     $L = N / c$ (length), $\omega_0 = \sqrt{c/m}$ (rate), velocity scale $\omega_0 L$.
@@ -51,7 +55,7 @@ class Scales(eqx.Module):
         """Time scale $1/\\omega_0$ in s."""
         return 1.0 / self.omega0
 
-    def summary(self) -> dict[str, float]:
+    def to_dict(self) -> dict[str, float]:
         """The physical parameters and scales as a JSON-friendly dict of Python floats
         (`m`, `c`, `d`, `N`, `v0`, `omega0`, `L`, `velocity_scale`; SI units)."""
         vals = {
@@ -66,8 +70,19 @@ class Scales(eqx.Module):
         }
         return {k: float(np.asarray(v)) for k, v in vals.items()}
 
+    def summary(self):
+        """Deprecated: returns the dict of [`to_dict`][jaxfric.Scales.to_dict] for one release
+        (with a `DeprecationWarning`); from 0.3 it returns text, as every result's `summary()`."""
+        warnings.warn(
+            "Scales.summary() returning a dict is deprecated; use Scales.to_dict() "
+            "(summary() returns text from 0.3)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.to_dict()
 
-class LinearStability(eqx.Module):
+
+class LinearStability(ResultModule):
     r"""Linear stability of steady sliding, eqs. (6)-(9).
 
     The linearisation is $z'' + K_1 z' + z = 0$ with the *extended damping*
@@ -91,18 +106,37 @@ class LinearStability(eqx.Module):
     node_focus_margin: Array
 
     @property
-    def kind(self) -> str:
+    def portrait(self) -> EnumerationItem:
+        r"""The type of the steady state as a [`jaxfric.PORTRAIT`][] item (batched like
+        `extended_damping`; traceable): a node for $|K_1| \ge 2$, a focus for
+        $0 < |K_1| < 2$, `center` at $K_1 = 0$."""
+        K1 = jnp.asarray(self.extended_damping)
+        code = jnp.where(
+            K1 > 0,
+            jnp.where(K1 >= 2, 2, 1),
+            jnp.where(K1 < 0, jnp.where(K1 <= -2, -2, -1), 0),
+        )
+        return PORTRAIT.from_code(code)
+
+    @property
+    def kind(self) -> str | list:
         """`"stable focus"`, `"stable node"`, `"unstable focus"`, `"unstable node"`,
         `"center"` (non-hyperbolic, K1 = 0), or the degenerate `"stable/unstable improper node"`
-        at K1 = +-2."""
-        k = float(np.asarray(self.extended_damping))
-        if k == 0.0:
-            return "center"
-        side = "stable" if k > 0 else "unstable"
-        m = float(np.asarray(self.node_focus_margin))
-        if m == 0.0:
-            return f"{side} improper node"
-        return f"{side} {'node' if m > 0 else 'focus'}"
+        at K1 = +-2; for batched parameters a nested list of these (see also `portrait`)."""
+        ks = np.asarray(self.extended_damping, float)
+        ms = np.broadcast_to(np.asarray(self.node_focus_margin, float), ks.shape)
+
+        def one(k, m):
+            if k == 0.0:
+                return "center"
+            side = "stable" if k > 0 else "unstable"
+            if m == 0.0:
+                return f"{side} improper node"
+            return f"{side} {'node' if m > 0 else 'focus'}"
+
+        if ks.ndim == 0:
+            return one(float(ks), float(ms))
+        return np.vectorize(one, otypes=[object])(ks, ms).tolist()
 
 
 class BeltOscillator(eqx.Module):

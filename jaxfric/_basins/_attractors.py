@@ -50,6 +50,7 @@ from .._integrate import (
 from .._orbits import find_limit_cycles, LimitCycle, StickSlipCycle
 from .._orbits._search import polish_multisection, sign_changes
 from .._oscillator import BeltOscillator
+from .._report import ResultModule
 from ._classify import label_states, MAX_CYCLES, Tables
 from ._codes import _CONTINUE, SLIDING_CYCLE, STEADY_SLIDING, STICK_SLIP
 
@@ -204,7 +205,7 @@ def return_map_numeric(osc, amplitudes, *, dt=0.05, t_cap=200.0):
     return np.where(ret, r["A"], np.nan), np.where(ret, r["t"], np.nan), st
 
 
-class Attractors(eqx.Module):
+class Attractors(ResultModule):
     """The attractors and the section structure used to label a basin map.
 
     **Fields:**

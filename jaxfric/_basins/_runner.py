@@ -37,6 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
+from .._report import ResultModule
 from . import _checkpoint
 from ._attractors import Attractors, find_attractors
 from ._classify import label_states
@@ -205,7 +206,7 @@ def _osc_description(osc) -> dict:
 
 
 # ----------------------------------------------------------------------------- result
-class BasinMap(eqx.Module):
+class BasinMap(ResultModule):
     r"""A basin map: one label per initial state, with its coordinates and parameters.
 
     **Fields:**

@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-import equinox as eqx
 import numpy as np
 
+from .._report import ResultModule
 from ._codes import DIVERGED, SLIDING_CYCLE, STEADY_SLIDING, STICK_SLIP, UNRESOLVED
 from ._runner import basins
 
 
-class BasinSweep(eqx.Module):
+class BasinSweep(ResultModule):
     r"""Basin fractions against one parameter.
 
     **Fields:**

@@ -10,13 +10,14 @@ import numpy as np
 from jaxtyping import ArrayLike
 
 from .._friction import AbstractFrictionLaw
+from .._report import ResultModule
 from ._curve import fit_friction, FitResult
 
 
 __all__ = ["LawComparison", "compare_laws"]
 
 
-class LawComparison(eqx.Module):
+class LawComparison(ResultModule):
     r"""Several laws fitted to the same data, ranked by an information criterion.
 
     **Fields:**

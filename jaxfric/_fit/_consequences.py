@@ -13,6 +13,7 @@ from jaxtyping import Array, ArrayLike
 from .._averaging import averaging, hopf_border
 from .._friction import AbstractFrictionLaw
 from .._oscillator import BeltOscillator
+from .._report import ResultModule
 from ._curve import FitResult
 from ._reparam import law_with
 from ._report import to_data, values_repr
@@ -22,7 +23,7 @@ from ._statistics import normal_cdf, student_t_quantile
 __all__ = ["UncertainValue", "StabilityConsequences", "stability_consequences"]
 
 
-class UncertainValue(eqx.Module):
+class UncertainValue(ResultModule):
     r"""A derived quantity with its uncertainty.
 
     **Fields:**
@@ -58,7 +59,7 @@ class UncertainValue(eqx.Module):
         )
 
 
-class StabilityConsequences(eqx.Module):
+class StabilityConsequences(ResultModule):
     r"""Stability consequences of a fitted friction law, with uncertainties
     (see [`jaxfric.stability_consequences`][]).
 

@@ -21,6 +21,7 @@ import optimistix as optx
 from jaxtyping import Array, ArrayLike
 
 from .._friction import AbstractFrictionLaw, Tabulated
+from .._report import ResultModule
 from ._initial_guess import resolve_start
 from ._reparam import DEFAULT_BOUNDS, law_with, reparameterisation, to_natural
 from ._report import to_data, values_repr
@@ -38,7 +39,7 @@ from ._statistics import (
 __all__ = ["FitResult", "fit_friction"]
 
 
-class FitResult(eqx.Module):
+class FitResult(ResultModule):
     r"""The result of [`jaxfric.fit_friction`][].
 
     Array fields refer to the *free* (fitted) parameters, in the order of `names`; when several

@@ -18,6 +18,8 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, ArrayLike
 
+from .._enum import _Meta as _EnumMeta
+
 
 __all__ = [
     "FIT_RESULTS",
@@ -31,7 +33,7 @@ __all__ = [
 ]
 
 
-class FIT_RESULTS(optx.RESULTS):
+class FIT_RESULTS(optx.RESULTS, metaclass=_EnumMeta):  # pyright: ignore
     """Outcome codes of the fits: the optimistix least-squares outcomes, with their messages.
 
     A fit result's `result` field is an item of this enumeration; compare it with

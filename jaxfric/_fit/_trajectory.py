@@ -15,6 +15,7 @@ from jaxtyping import Array, ArrayLike
 
 from .._integrate import SaveAt, simulate
 from .._oscillator import BeltOscillator, check_state
+from .._report import ResultModule
 from ._reparam import DEFAULT_BOUNDS, reparameterisation, to_natural
 from ._report import to_data, values_repr
 from ._statistics import (
@@ -31,7 +32,7 @@ from ._statistics import (
 __all__ = ["TrajectoryFit", "fit_trajectory"]
 
 
-class TrajectoryFit(eqx.Module):
+class TrajectoryFit(ResultModule):
     r"""The result of [`jaxfric.fit_trajectory`][].
 
     **Fields:**

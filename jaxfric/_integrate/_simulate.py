@@ -17,6 +17,7 @@ from jaxtyping import Array, ArrayLike
 from .._checks import is_concrete
 from .._enum import EnumerationItem, RESULTS as _RESULTS
 from .._oscillator import BeltOscillator, check_state
+from .._report import ResultModule
 from ._base import AbstractSwitch
 from ._exact import ExactSwitch
 from ._lanes import _cast_osc, init_lanes, LaneState, RESULTS, STOP_NONE
@@ -191,7 +192,7 @@ class SaveAt(eqx.Module):
     ts: Array | None = None
 
 
-class Solution(eqx.Module):
+class Solution(ResultModule):
     """The result of [`jaxfric.simulate`][] (dimensionless units).
 
     **Fields** (batch shape `...` is that of `y0[..., 2]`):

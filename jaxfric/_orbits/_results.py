@@ -8,6 +8,7 @@ import numpy as np
 from jaxtyping import Array
 
 from .._enum import EnumerationItem, RESULTS
+from .._report import ResultModule
 
 
 # ----------------------------------------------------------------------------- result codes
@@ -27,7 +28,7 @@ ORBIT_CODES = _Codes()
 
 
 # ----------------------------------------------------------------------------- return map
-class ReturnMap(eqx.Module):
+class ReturnMap(ResultModule):
     r"""The return map of the forward-sliding flow on $\Sigma = \{\xi' = 0, \xi > \xi_S\}$.
 
     All fields have the broadcast shape of the amplitudes and the oscillator's parameters.
@@ -68,7 +69,7 @@ class ReturnMap(eqx.Module):
 
 
 # ----------------------------------------------------------------------------- sliding cycles
-class LimitCycle(eqx.Module):
+class LimitCycle(ResultModule):
     r"""A sliding limit cycle (fixed point of the return map $P$).
 
     **Fields:**
@@ -111,7 +112,7 @@ class LimitCycle(eqx.Module):
 
 
 # ----------------------------------------------------------------------------- stick-slip
-class StickSlipCycle(eqx.Module):
+class StickSlipCycle(ResultModule):
     r"""The stick-slip cycle through the common stick-exit state
     $y_e = (\mu(0) - 2 D V_0, V_0)$.
 
@@ -168,7 +169,7 @@ class StickSlipCycle(eqx.Module):
         return self.stick_position
 
 
-class CycleBranch(eqx.Module):
+class CycleBranch(ResultModule):
     r"""A branch of sliding limit cycles continued in one parameter (pseudo-arclength in
     $(p, A)$).
 
@@ -204,7 +205,7 @@ class CycleBranch(eqx.Module):
     stop_reason: str = eqx.field(static=True)
 
 
-class StickSlipBranch(eqx.Module):
+class StickSlipBranch(ResultModule):
     r"""The stick-slip cycle over a grid of one parameter.
 
     **Fields:** `parameter_name` (static), `parameter` `(n,)`, and the fields of
@@ -217,7 +218,7 @@ class StickSlipBranch(eqx.Module):
 
 
 # ----------------------------------------------------------------------------- diagram data
-class NumericalBifurcationDiagram(eqx.Module):
+class NumericalBifurcationDiagram(ResultModule):
     r"""Data of a numerical bifurcation diagram in one parameter.
 
     **Fields:**

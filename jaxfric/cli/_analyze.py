@@ -94,7 +94,7 @@ def analyze(osc, *, border="D", method="sliding", amax=2.0) -> dict:
     out["hopf_border"] = hb
     if sc is not None:
         out["physical"] = {
-            **sc.summary(),
+            **sc.to_dict(),
             "steady_state_x": _f(osc.steady_state() * sc.L),
             "extended_damping_d_plus_N_slope": _f(st.extended_damping * sc.m * sc.omega0),
         }

@@ -52,7 +52,7 @@ def oscillator_summary(osc) -> dict:
     }
     sc = osc.scales
     if sc is not None:
-        out["physical"] = sc.summary()
+        out["physical"] = sc.to_dict()
     return out
 
 
