@@ -1,0 +1,215 @@
+"""Result codes as enumerations, reprs with values, summary() text and to_dict() data, the
+deprecated spellings, and forward/reverse derivatives through `simulate` with the defaults."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+import pytest
+
+import jaxfric as jf
+
+
+ENUMS = {
+    "RESULTS": (jf.RESULTS, None),
+    "BASIN_LABELS": (
+        jf.BASIN_LABELS,
+        {
+            "unresolved": jf.UNRESOLVED,
+            "steady_sliding": jf.STEADY_SLIDING,
+            "stick_slip": jf.STICK_SLIP,
+            "diverged": jf.DIVERGED,
+            "sliding_cycle": jf.SLIDING_CYCLE,
+        },
+    ),
+    "MODE": (
+        jf.MODE,
+        {"slip_backward": jf.SLIP_BACKWARD, "stick": jf.STICK, "slip_forward": jf.SLIP_FORWARD},
+    ),
+    "CYCLE_VALIDITY": (
+        jf.CYCLE_VALIDITY,
+        {
+            "valid": jf.VALID,
+            "touches_stick": jf.TOUCHES_STICK,
+            "outside_stick_slip": jf.OUTSIDE_STICK_SLIP,
+        },
+    ),
+    "PORTRAIT": (
+        jf.PORTRAIT,
+        {
+            "unstable_node": jf.UNSTABLE_NODE,
+            "unstable_focus": jf.UNSTABLE_FOCUS,
+            "center": jf.CENTER,
+            "stable_focus": jf.STABLE_FOCUS,
+            "stable_node": jf.STABLE_NODE,
+        },
+    ),
+    "QUADRANT": (jf.QUADRANT, {"S_X": jf.S_X, "S_U": jf.S_U, "U_S": jf.U_S, "U_X": jf.U_X}),
+}
+
+
+def _json(obj):
+    """`obj.to_dict()` survives a strict JSON round trip (no NaN, no numpy types)."""
+    d = obj.to_dict()
+    assert isinstance(d, dict)
+    return json.loads(json.dumps(d, allow_nan=False))
+
+
+# ----------------------------------------------------------------------------- enumerations
+@pytest.mark.parametrize("name", sorted(ENUMS))
+def test_enumeration_items_messages_and_codes(name):
+    enum, codes = ENUMS[name]
+    names = enum.names()
+    assert len(names) == len(enum) and len(set(names)) == len(names)
+    for n in names:
+        item = getattr(enum, n)
+        assert enum.name_of(item) == n
+        assert enum.message_of(item) == enum[item]
+        assert enum.from_code(enum.code(item)) == item
+        if n != "successful":
+            assert enum[item], f"{name}.{n} has no message"
+        assert f"`{n}`" in enum.__doc__
+    if codes is not None:
+        # the integer codes of the label arrays are the library's module constants
+        assert {n: enum.code(getattr(enum, n)) for n in names} == codes
+        arr = np.asarray(list(codes.values()), np.int8)
+        assert enum.name_of(arr) == list(codes)
+    with pytest.raises(ValueError, match=name):
+        enum.from_code(-7)
+
+
+def test_results_extends_optimistix_and_promotes():
+    R = jf.RESULTS
+    for n in ("successful", "max_steps_reached", "nonfinite", "no_return", "decayed"):
+        assert n in R.names()
+    assert set(optx.RESULTS._name_to_item) <= set(R.names())
+    assert bool(R.promote(optx.RESULTS.nonfinite) == R.nonfinite)
+    assert R.code(optx.RESULTS.nonfinite) == R.code(R.nonfinite)
+    # batched items, under jit too
+    item = jax.jit(R.from_code)(jnp.array([R.code(R.successful), R.code(R.no_return)]))
+    np.testing.assert_array_equal(item == R.successful, [True, False])
+    assert R.name_of(item) == ["successful", "no_return"]
+
+
+def test_basin_labels_map_every_sliding_cycle():
+    labels = np.array([jf.SLIDING_CYCLE, jf.SLIDING_CYCLE + 3, jf.UNRESOLVED], np.int8)
+    assert jf.BASIN_LABELS.name_of(labels) == ["sliding_cycle", "sliding_cycle", "unresolved"]
+    np.testing.assert_array_equal(
+        jf.BASIN_LABELS.from_code(labels) == jf.BASIN_LABELS.sliding_cycle, [True, True, False]
+    )
+
+
+def test_deprecated_spellings_warn():
+    with pytest.warns(DeprecationWarning, match="RESULTS.successful"):
+        assert jf.RESULTS.success is jf.RESULTS.successful
+    with pytest.warns(DeprecationWarning, match="jaxfric.RESULTS"):
+        assert jf.ORBIT_RESULTS is jf.RESULTS
+    osc = jf.BeltOscillator.from_physical(m=2.0, c=25e6, d=400.0, N=9000.0, v0=1.0,
+                                          law=jf.ExponentialDecay(0.5, 0.2, 1.0))
+    with pytest.warns(DeprecationWarning, match="to_dict"):
+        old = osc.scales.summary()
+    assert old == osc.scales.to_dict()
+    assert old["omega0"] == pytest.approx(np.sqrt(25e6 / 2.0), rel=1e-14)
+
+
+# ----------------------------------------------------------------------------- result types
+@pytest.fixture(scope="module")
+def osc():
+    return jf.BeltOscillator.paper_example(D=0.03)
+
+
+def test_solution_codes_repr_summary_dict(osc):
+    y0 = jnp.array([[0.3, 0.0], [10.0, 3.0]])
+    sol = jf.simulate(osc, y0, 40.0, dt=0.01, max_steps=64)
+    assert isinstance(sol.result, jf.RESULTS)
+    np.testing.assert_array_equal(sol.success, [False, False])
+    assert jf.RESULTS.name_of(sol.result) == ["max_steps_reached"] * 2
+    text = repr(sol)
+    assert "f64[" not in text and "max_steps_reached" in text
+    assert f"{float(sol.y1[0, 0]):.6g}" in text
+    d = _json(sol)
+    assert d["result"] == ["max_steps_reached"] * 2
+    np.testing.assert_allclose(d["y1"], np.asarray(sol.y1), rtol=0, atol=0)
+    s = sol.summary()
+    assert isinstance(s, str) and s.startswith("Solution") and "max_steps_reached" in s
+    # a non-finite state is reported, and inf first-stick times become null in JSON
+    bad = jf.simulate(osc, jnp.array([[10.0, 3.0]]), 9000.0, dt=3.0, switch="smooth", eps=0.1)
+    assert jf.RESULTS.name_of(bad.result) == ["nonfinite"]
+    assert not bool(bad.success[0])
+    assert _json(bad)["result"] == ["nonfinite"]
+
+
+def test_orbit_results_are_items_with_values(osc):
+    rm = jf.return_map(osc, jnp.array([0.1, 0.2]))
+    assert isinstance(rm.result, jf.RESULTS)
+    np.testing.assert_array_equal(rm.valid, [True, True])
+    assert f"image=[{float(rm.image[0]):.6g}" in repr(rm).replace(" ,", ",")
+    assert _json(rm)["result"] == ["successful", "successful"]
+    ss = jf.stick_slip_cycle(osc)
+    assert bool(ss.result == jf.RESULTS.successful) and bool(ss.exists)
+    assert "result=RESULTS.successful" in repr(ss)
+    d = _json(ss)
+    assert d["period"] == pytest.approx(float(ss.period), rel=1e-15)
+    assert "StickSlipCycle" in ss.summary() and f"{float(ss.period):.6g}" in ss.summary()
+    st = osc.linear_stability()
+    assert isinstance(st.portrait, jf.PORTRAIT)
+    # K1 = 2D + mu'(V0) is in (-2, 0) for the paper's example at D = 0.03
+    assert -2 < float(st.extended_damping) < 0
+    assert jf.PORTRAIT.name_of(st.portrait) == "unstable_focus" and st.kind == "unstable focus"
+    assert "eigenvalues" in _json(st) and isinstance(st.summary(), str)
+
+
+def test_batched_linear_stability_kind_and_portrait():
+    # a steep law, so that K1 = 2D + mu'(V0) reaches every portrait with D >= 0
+    law = jf.ExponentialDecay(0.25, 2.0, 12.0)
+    slope = float(law.slope(0.05))
+    assert slope < -2.5
+    K1 = np.array([-2.5, -0.5, 0.5, 2.5])
+    osc = jf.BeltOscillator(D=jnp.asarray((K1 - slope) / 2), V0=0.05, law=law)
+    st = osc.linear_stability()
+    np.testing.assert_allclose(st.extended_damping, K1, rtol=1e-12)
+    expect = ["unstable_node", "unstable_focus", "stable_focus", "stable_node"]
+    assert jf.PORTRAIT.name_of(st.portrait) == expect
+    assert st.kind == [e.replace("_", " ") for e in expect]
+
+
+# ----------------------------------------------------------------------------- derivatives
+def _central(f, x, h=1e-6):
+    cols = [(f(x + h * e) - f(x - h * e)) / (2 * h) for e in np.eye(x.shape[0])]
+    return np.stack(cols, -1)
+
+
+@pytest.mark.parametrize("y0", [(0.3, 0.1), (0.1, 0.9)], ids=["slip", "stick-slip"])
+def test_jacfwd_and_jacrev_through_simulate_with_defaults(osc, y0):
+    y0 = jnp.asarray(y0)
+
+    def f(y):
+        return jf.simulate(osc, y, 12.0, dt=0.01).y1
+
+    sol = jf.simulate(osc, y0, 12.0, dt=0.01)
+    assert bool(sol.success)
+    if y0[1] > osc.V0:
+        assert int(sol.n_sticks) >= 1  # the derivative goes through stick/slip events
+    Jf = np.asarray(jax.jacfwd(f)(y0))
+    Jr = np.asarray(jax.jacrev(f)(y0))
+    Jc = _central(f, y0)
+    np.testing.assert_allclose(Jf, Jc, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(Jr, Jc, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(Jf, Jr, rtol=1e-10, atol=1e-12)
+
+
+def test_jacfwd_through_simulate_in_the_parameters(osc):
+    y0 = jnp.array([0.3, 0.1])
+
+    def f(D):
+        return jf.simulate(jf.BeltOscillator(D=D, V0=osc.V0, law=osc.law), y0, 10.0).y1
+
+    D = jnp.asarray(0.03)
+    d_fwd = np.asarray(jax.jacfwd(f)(D))
+    d_rev = np.asarray(jax.jacrev(f)(D))
+    h = 1e-6
+    d_fd = (np.asarray(f(D + h)) - np.asarray(f(D - h))) / (2 * h)
+    np.testing.assert_allclose(d_fwd, d_fd, rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(d_rev, d_fd, rtol=1e-5, atol=1e-7)
