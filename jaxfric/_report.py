@@ -77,7 +77,9 @@ def _fmt(v: Any) -> str:
             np.asarray(names, dtype=object), separator=", ", threshold=20, edgeitems=3
         )
         return " ".join(text.split())
-    if isinstance(v, eqx.Module) or v is None or isinstance(v, str | bool | int | float):
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, eqx.Module) or v is None or isinstance(v, str | bool | int):
         return repr(v)
     if isinstance(v, tuple | list):
         body = ", ".join(_fmt(e) for e in v)
