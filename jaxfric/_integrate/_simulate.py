@@ -199,8 +199,9 @@ class Solution(ResultModule):
 
     - `ts`: `(n_save,)` save times (`[t1]` when saving only the final state).
     - `ys`: `(..., n_save, 2)` states `(xi, xi')` at `ts`.
-    - `modes`: `(..., n_save)` int8 modes at `ts` ([`jaxfric.SLIP_FORWARD`][] = 1,
-      [`jaxfric.STICK`][] = 0, [`jaxfric.SLIP_BACKWARD`][] = -1).
+    - `modes`: `(..., n_save)` int8 modes at `ts`, the codes of [`jaxfric.MODE`][]
+      ([`jaxfric.SLIP_FORWARD`][] = 1, [`jaxfric.STICK`][] = 0, [`jaxfric.SLIP_BACKWARD`][] = -1;
+      `jf.MODE.name_of(sol.modes)` gives the names).
     - `y1`: `(..., 2)` final state; `mode1`: `(...,)` final mode.
     - `first_stick_time`: `(...,)` time of the first stick (`inf` if never; `t0` if starting in
       stick). For the smoothed switch: the first step end inside the band `|w| < eps`.
