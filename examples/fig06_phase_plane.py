@@ -44,7 +44,7 @@ y0 = jnp.array([[xs + a, 0.0] for a in amps])
 with _common.Timer("simulate"):
     sol = jf.simulate(osc, y0, t1, dt=0.01, saveat=jf.SaveAt(ts=ts))
 print(
-    f"  result codes {np.asarray(sol.result).tolist()}, first stick times "
+    f"  results {jf.RESULTS.name_of(sol.result)}, first stick times "
     f"{np.round(np.asarray(sol.first_stick_time), 3).tolist()}"
 )
 

@@ -156,7 +156,7 @@ def _entries_doc(cls) -> None:
     """Append the entries (name, code, message) to an enumeration's docstring."""
     codes = cls._code_table()
     lines = [
-        f"    - `{n}` (code {c}): {' '.join(m.split(chr(10) * 2)[0].split())}"
+        f"    - `{n}`" + (f": {' '.join(m.split(chr(10) * 2)[0].split())}" if m else "") + f" (code {c})"
         for n, c, m in zip(cls.names(), codes.tolist(), cls.messages().values(), strict=True)
     ]
     cls.__doc__ = (cls.__doc__ or "") + "\n\n    **Entries:**\n\n" + "\n".join(lines) + "\n"

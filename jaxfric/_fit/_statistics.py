@@ -18,7 +18,7 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, ArrayLike
 
-from .._enum import _Meta as _EnumMeta
+from .._enum import _entries_doc, _Meta as _EnumMeta
 
 
 __all__ = [
@@ -47,37 +47,12 @@ class IdentifiabilityWarning(UserWarning):
     conditioned Jacobian). The message names the parameters."""
 
 
-# The optimistix least-squares outcomes (equinox enumerations offer no public way to list
-# their items, so the names are written out; an unknown one is reported by its message).
-_NAMES = tuple(
-    name
-    for name in (
-        "successful",
-        "max_steps_reached",
-        "nonlinear_max_steps_reached",
-        "nonlinear_divergence",
-        "nonfinite",
-        "nonfinite_input",
-        "singular",
-        "breakdown",
-        "stagnation",
-        "conlim",
-    )
-    if hasattr(FIT_RESULTS, name)
-)
-FIT_RESULTS.__doc__ += "\n    **Entries:**\n\n" + "\n".join(
-    f"    - `{name}`" + (f": {' '.join(msg.split(chr(10) * 2)[0].split())}" if msg else "")
-    for name in _NAMES
-    if (msg := FIT_RESULTS[getattr(FIT_RESULTS, name)]) is not None
-)
+_entries_doc(FIT_RESULTS)
 
 
 def result_name(result: FIT_RESULTS) -> str:
     """Name of an unbatched `FIT_RESULTS` item (`"successful"`, `"max_steps_reached"`, ...)."""
-    for name in _NAMES:
-        if bool(result == getattr(FIT_RESULTS, name)):
-            return name
-    return FIT_RESULTS[result]
+    return FIT_RESULTS.name_of(result)
 
 
 @jax.jit
