@@ -213,3 +213,54 @@ def test_jacfwd_through_simulate_in_the_parameters(osc):
     d_fd = (np.asarray(f(D + h)) - np.asarray(f(D - h))) / (2 * h)
     np.testing.assert_allclose(d_fwd, d_fd, rtol=1e-5, atol=1e-7)
     np.testing.assert_allclose(d_rev, d_fd, rtol=1e-5, atol=1e-7)
+
+
+def test_orbit_branches_and_diagram_to_dict(osc):
+    ssb = jf.stick_slip_branch(osc, "D", jnp.array([0.03, 0.035]))
+    assert isinstance(ssb.cycles.result, jf.RESULTS)
+    d = _json(ssb)
+    assert d["parameter_name"] == "D" and d["cycles"]["result"] == ["successful"] * 2
+    np.testing.assert_allclose(d["cycles"]["period"], np.asarray(ssb.cycles.period), rtol=0)
+    # at D = 0.04 steady sliding is stable inside an unstable sliding cycle (the paper's case)
+    cyc = jf.find_limit_cycles(jf.BeltOscillator.paper_example(D=0.04), (0.05, 0.5), n=16)
+    assert cyc and all(bool(c.result == jf.RESULTS.successful) for c in cyc)
+    c = cyc[0]
+    assert _json(c)["multiplier"] == pytest.approx(float(c.multiplier), rel=1e-15)
+    assert f"multiplier={float(c.multiplier):.6g}" in repr(c)
+    # a branch and a diagram assembled from these pieces: NaN (no Hopf point) becomes null
+    one = lambda x: jnp.atleast_1d(jnp.asarray(x))  # noqa: E731
+    br = jf.CycleBranch(
+        parameter_name="D", parameter=one(0.03), section_amplitude=one(c.section_amplitude),
+        velocity_amplitude=one(c.velocity_amplitude), velocity_max=one(c.velocity_max),
+        period=one(c.period), multiplier=one(c.multiplier), stable=one(c.stable),
+        touches_stick=one(c.touches_stick), hopf=jnp.asarray(jnp.nan), folds=(),
+        grazing=jnp.asarray(jnp.nan), grazing_amplitude=jnp.asarray(jnp.nan),
+        stop_reason="range",
+    )
+    db = _json(br)
+    assert db["hopf"] is None and db["stop_reason"] == "range"
+    assert "CycleBranch" in br.summary() and "f64[" not in repr(br)
+    bd = jf.NumericalBifurcationDiagram(
+        parameter_name="D", branches=(br,), stick_slip=ssb, parameter_grid=ssb.parameter,
+        averaged=None, linear_border=jnp.asarray(jnp.nan),
+        extended_damping=2 * ssb.parameter + osc.friction_slope(), V0=jnp.full(2, osc.V0),
+    )
+    dd = _json(bd)
+    assert dd["linear_border"] is None and len(dd["branches"]) == 1
+    assert isinstance(bd.summary(), str) and "f64[" not in repr(bd)
+
+
+def test_basin_results_to_dict(osc):
+    att = jf.find_attractors(osc)
+    da = _json(att)
+    assert da["stick_slip"]["result"] == "successful"
+    assert "Attractors" in att.summary()
+    bm = jf.basins(osc, jf.basin_grid(osc, (4, 4)), attractors=att)
+    db = _json(bm)
+    np.testing.assert_array_equal(db["labels"], np.asarray(bm.labels))
+    assert set(jf.BASIN_LABELS.name_of(bm.labels)[0]) <= set(jf.BASIN_LABELS.names())
+    assert "basin map" in bm.summary() and "i8[" not in repr(bm)
+    sw = jf.basin_sweep(osc, "D", [0.03, 0.032], jf.basin_grid(osc, (3, 3)))
+    ds = _json(sw)
+    assert ds["name"] == "D" and np.shape(ds["fractions"]) == (2, len(sw.label_codes))
+    assert isinstance(sw.summary(), str) and "f64[" not in repr(sw)
