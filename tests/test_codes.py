@@ -172,7 +172,7 @@ def test_batched_linear_stability_kind_and_portrait():
     np.testing.assert_allclose(st.extended_damping, K1, rtol=1e-12)
     expect = ["unstable_node", "unstable_focus", "stable_focus", "stable_node"]
     assert jf.PORTRAIT.name_of(st.portrait) == expect
-    assert st.kind == [e.replace("_", " ") for e in expect]
+    assert list(st.kind) == [e.replace("_", " ") for e in expect]
 
 
 # ----------------------------------------------------------------------------- derivatives
