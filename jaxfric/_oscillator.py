@@ -77,7 +77,7 @@ class Scales(ResultModule):
             "Scales.summary() returning a dict is deprecated; use Scales.to_dict() "
             "(summary() returns text from 0.3)",
             DeprecationWarning,
-            stacklevel=2,
+            stacklevel=3,  # past the equinox method wrapper
         )
         return self.to_dict()
 

@@ -6,6 +6,8 @@ The law registry comes from `jf.all_law_types()`; the reference is always the pe
 computation, never the batched code path itself.
 """
 
+import json
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -161,7 +163,9 @@ def test_averaging(law_type, method):
         av.rate(jnp.array([0.2, 0.4])),
         _vmap(lambda o: jf.amplitude_rate(o, jnp.array([0.2, 0.4]), method=method, **FAST), osc),
     )
-    with pytest.raises(ValueError, match="batch"):
+    data = json.loads(json.dumps(av.to_dict(), allow_nan=False))
+    assert np.shape(data["slope_at_zero"]) == np.shape(av.slope_at_zero)
+    with pytest.warns(DeprecationWarning, match="to_dict"):
         av.summary()
 
 

@@ -264,3 +264,34 @@ def test_basin_results_to_dict(osc):
     ds = _json(sw)
     assert ds["name"] == "D" and np.shape(ds["fractions"]) == (2, len(sw.label_codes))
     assert isinstance(sw.summary(), str) and "f64[" not in repr(sw)
+
+
+def test_averaging_results_codes_and_to_dict():
+    osc = jf.BeltOscillator.paper_example(D=0.04)
+    av = jf.averaging(osc)
+    d = _json(av)
+    assert d["slope_at_zero"] == pytest.approx(float(av.slope_at_zero), rel=1e-15)
+    assert [c["validity"] for c in d["cycles"]] == [c.validity for c in av.cycles]
+    for c in av.cycles:
+        # the validity code is a CYCLE_VALIDITY code: valid exactly when A2 < V0 (cond. 3)
+        name = jf.CYCLE_VALIDITY.name_of(c.validity_code)
+        assert (name == "valid") == bool(float(c.amplitude) < float(osc.V0))
+        assert _json(c)["validity_code"] == int(c.validity_code)
+    assert "f64[" not in repr(av)
+    with pytest.warns(DeprecationWarning, match="to_dict"):
+        old = av.summary()
+    assert json.loads(json.dumps(old, allow_nan=False)) == d
+    K = jf.cubic_coefficients(osc)
+    assert _json(K)["K1"] == pytest.approx(float(K.K1), rel=1e-15)
+    bd = jf.bifurcation_diagram(osc, "D", jnp.array([0.02, 0.04]))
+    assert jf.PORTRAIT.name_of(bd.portrait_code) == [
+        jf.PORTRAIT.name_of(jf.PORTRAIT.code(osc.replace(D=D).linear_stability().portrait))
+        for D in (0.02, 0.04)
+    ]
+    _json(bd)
+    q = jf.quadrant_map(jnp.array([0.5, -0.5]), jnp.array([-1.0, 1.0]), V0=osc.V0)
+    # rows K3, columns K1 (Fig. 12): K1 > 0 > K3: S/U, K1 < 0 < K3: U/S, K1 K3 > 0: no cycle
+    assert jf.QUADRANT.name_of(q.code) == [["S_U", "U_X"], ["S_X", "U_S"]]
+    assert jf.QUADRANT_LABELS[jf.S_U] == jf.QUADRANT.message_of(jf.QUADRANT.S_U).split(":")[0]
+    assert _json(q)["code"] == [[jf.S_U, jf.U_X], [jf.S_X, jf.U_S]]
+    assert isinstance(q.summary(), str) and "f64[" not in repr(q)

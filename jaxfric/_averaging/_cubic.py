@@ -5,12 +5,12 @@ standard form (eq. 33), the linear map between friction parameters and those coe
 
 from __future__ import annotations
 
-import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike
 
 from .._friction import _float_array
 from .._oscillator import BeltOscillator
+from .._report import ResultModule
 from ._common import batch_shape, check_osc, check_scalar, flatten, map_points, unflatten
 
 
@@ -23,7 +23,7 @@ def _local_K_point(osc, _):
     return _local_K(osc)
 
 
-class CubicCoefficients(eqx.Module):
+class CubicCoefficients(ResultModule):
     r"""The coefficients of the standard form $z'' + z = -K_1 z' - K_2 z'^2 - K_3 z'^3$ (eq. 33).
 
     For the cubic law (eq. 29) these are exact: $K_1 = 2D + k_1 + 2k_2V_0 + 3k_3V_0^2$,
@@ -114,7 +114,7 @@ def k_from_K(K: ArrayLike, *, D: ArrayLike, V0: ArrayLike) -> Array:
     return jnp.stack(jnp.broadcast_arrays(k1, k2, k3), -1)
 
 
-class FrictionPlanes(eqx.Module):
+class FrictionPlanes(ResultModule):
     r"""The planes $S_1 = 0$ ($K_1 = 0$, the Hopf border) and $S_2 = 0$ ($K_3 = 0$) in the space
     of dimensionless friction parameters $k = (k_1, k_2, k_3)$, eqs. (48)-(49), in Hessian normal
     form, so that $S_i(k)$ is the signed distance of $k$ from the plane.

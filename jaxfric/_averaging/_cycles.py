@@ -5,6 +5,8 @@ of [`jaxfric.averaging`][].
 
 from __future__ import annotations
 
+import warnings
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -13,7 +15,9 @@ import optimistix as optx
 from jaxtyping import Array, ArrayLike
 
 from .._checks import check_positive, is_concrete
+from .._enum import CYCLE_VALIDITY
 from .._oscillator import BeltOscillator
+from .._report import ResultModule, to_data
 from ._amplitude import _rate_scalar, rate, rate_slope
 from ._common import (
     batch_shape,
@@ -47,12 +51,12 @@ def stick_slip_radius(osc: BeltOscillator) -> Array:
     return jnp.broadcast_to(_stick_slip_radius(osc), batch_shape(osc))
 
 
-VALID = 0
+VALID = CYCLE_VALIDITY.code(CYCLE_VALIDITY.valid)
 """Cycle validity code: $A < V_0$ (cond. 3 / eq. 44 holds, the cycle stays in sliding)."""
-TOUCHES_STICK = 1
+TOUCHES_STICK = CYCLE_VALIDITY.code(CYCLE_VALIDITY.touches_stick)
 """Cycle validity code: $V_0 \\le A < R$: between B1 and B2 (Fig. 15); $A$ is no cycle but
 still separates regions of different growth in sliding."""
-OUTSIDE_STICK_SLIP = 2
+OUTSIDE_STICK_SLIP = CYCLE_VALIDITY.code(CYCLE_VALIDITY.outside_stick_slip)
 """Cycle validity code: $A \\ge R$, beyond B2 (outside the stick-slip cycle, case x of Fig. 15)."""
 
 _VALIDITY_NAMES = {VALID: "valid", TOUCHES_STICK: "touches stick", OUTSIDE_STICK_SLIP: "outside"}
@@ -127,7 +131,7 @@ def _solve_amplitudes(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, rela
     return roots, slopes, found, count
 
 
-class AveragedCycle(eqx.Module):
+class AveragedCycle(ResultModule):
     r"""A limit cycle of the averaged system: a positive root $A_2$ of $g$ (eqs. 21, 36).
 
     **Fields:**
@@ -137,8 +141,9 @@ class AveragedCycle(eqx.Module):
     - `slope`: $g'(A_2)$ (eqs. 24-26, 41).
     - `stable`: `slope < 0`.
     - `valid`: $A_2 < V_0$ (cond. 3, eqs. 23, 44): the cycle never reaches the stick line.
-    - `validity_code`: [`jaxfric.VALID`][] (0), [`jaxfric.TOUCHES_STICK`][] (1, between the
-      borders B1 and B2 of Fig. 15) or [`jaxfric.OUTSIDE_STICK_SLIP`][] (2, beyond B2).
+    - `validity_code`: a [`jaxfric.CYCLE_VALIDITY`][] code: [`jaxfric.VALID`][] (0),
+      [`jaxfric.TOUCHES_STICK`][] (1, between the borders B1 and B2 of Fig. 15) or
+      [`jaxfric.OUTSIDE_STICK_SLIP`][] (2, beyond B2).
     """
 
     amplitude: Array
@@ -153,7 +158,7 @@ class AveragedCycle(eqx.Module):
         return _VALIDITY_NAMES[int(np.asarray(self.validity_code))]
 
 
-class Averaging(eqx.Module):
+class Averaging(ResultModule):
     r"""The result of [`jaxfric.averaging`][]: the averaged amplitude equation and what follows.
 
     **Fields:**
@@ -209,14 +214,23 @@ class Averaging(eqx.Module):
         """`g'(0) < 0` (the fixed point A = 0 of the amplitude equation is stable)."""
         return self.slope_at_zero < 0
 
-    def summary(self) -> dict:
-        """A JSON-friendly dict of the results (Python floats, bools and strings); for one
-        oscillator only."""
+    def summary(self):
+        """Deprecated: returns the dict of [`to_dict`][jaxfric.Averaging.to_dict] for one release
+        (with a `DeprecationWarning`); from 0.3 it returns text, as every result's `summary()`."""
+        warnings.warn(
+            "Averaging.summary() returning a dict is deprecated; use Averaging.to_dict() "
+            "(summary() returns text from 0.3)",
+            DeprecationWarning,
+            stacklevel=3,  # past the equinox method wrapper
+        )
+        return self.to_dict()
+
+    def to_dict(self) -> dict:
+        """A JSON-ready dict of the results (Python floats, bools and strings; NaN as `None`):
+        the main numbers and the cycles for one oscillator; for a batch of oscillators every
+        field (nested lists of the batch shape)."""
         if np.ndim(self.slope_at_zero) != 0:
-            raise ValueError(
-                "summary: this is the averaging of a batch of oscillators (batch shape "
-                f"{np.shape(self.slope_at_zero)}); summarise one oscillator at a time"
-            )
+            return to_data(self)
         return {
             "method": self.method,
             "slope_at_zero": float(self.slope_at_zero),

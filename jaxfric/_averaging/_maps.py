@@ -17,8 +17,10 @@ import numpy as np
 from jaxtyping import Array, ArrayLike
 
 from .._checks import check_positive
+from .._enum import PORTRAIT, QUADRANT
 from .._friction import _float_array
 from .._oscillator import BeltOscillator
+from .._report import ResultModule
 from ._common import (
     _is_curve,
     batch_shape,
@@ -39,11 +41,12 @@ from ._cycles import _solve_amplitudes, _stick_slip_radius, _validity_code
 from ._hopf import extended_damping as _K1
 
 
-UNSTABLE_NODE = -2
-UNSTABLE_FOCUS = -1
-CENTER = 0
-STABLE_FOCUS = 1
-STABLE_NODE = 2
+# the PORTRAIT codes of the steady state's linearisation
+UNSTABLE_NODE = PORTRAIT.code(PORTRAIT.unstable_node)
+UNSTABLE_FOCUS = PORTRAIT.code(PORTRAIT.unstable_focus)
+CENTER = PORTRAIT.code(PORTRAIT.center)
+STABLE_FOCUS = PORTRAIT.code(PORTRAIT.stable_focus)
+STABLE_NODE = PORTRAIT.code(PORTRAIT.stable_node)
 _KIND_NAMES = {
     UNSTABLE_NODE: "unstable node",
     UNSTABLE_FOCUS: "unstable focus",
@@ -94,7 +97,7 @@ def _on_grid(osc, updates, grid_shape, lo_rel, hi_rel, method, n_nodes, n_terms,
     return unflatten(out, shape)
 
 
-class BifurcationDiagram(eqx.Module):
+class BifurcationDiagram(ResultModule):
     r"""Averaged bifurcation diagram: stationary amplitudes against one parameter (Fig. 14),
     with the phase-portrait types along the way (Fig. 10).
 
@@ -105,7 +108,7 @@ class BifurcationDiagram(eqx.Module):
     - `stable`, `valid`, `validity_code`: per cycle, same shape (see [`jaxfric.AveragedCycle`][]).
     - `extended_damping`: $K_1 = 2D + \mu'(V_0) = -2 g'(0)$, shape `(n,)`; the steady state
       ($A = 0$) is stable where it is positive.
-    - `portrait_code`: linearisation type, shape `(n,)`: [`jaxfric.STABLE_NODE`][] (2,
+    - `portrait_code`: linearisation type, a [`jaxfric.PORTRAIT`][] code, shape `(n,)`: [`jaxfric.STABLE_NODE`][] (2,
       $K_1 \ge 2$, cond. 1), `STABLE_FOCUS` (1), `CENTER` (0), `UNSTABLE_FOCUS` (-1),
       `UNSTABLE_NODE` (-2, $K_1 \le -2$, cond. 4).
     - `V0`, `stick_slip_radius`: per value, shape `(n,)` (the validity limits B1, B2).
@@ -195,7 +198,7 @@ def bifurcation_diagram(
     )
 
 
-class StabilityMap(eqx.Module):
+class StabilityMap(ResultModule):
     r"""A two-parameter map of the averaging results (Fig. 9 for `("D", "alpha")`).
 
     Arrays have shape `(len(y), len(x))` (rows: `y`, as for `matplotlib.contour(x, y, Z)`),
@@ -280,17 +283,19 @@ def stability_map(
     )
 
 
-# quadrant codes (steady-state stability / cycle), Fig. 12
-S_X = 0
-S_U = 1
-U_S = 2
-U_X = 3
-QUADRANT_LABELS = {S_X: "S/x", S_U: "S/U", U_S: "U/S", U_X: "U/x"}
+# quadrant codes (steady-state stability / cycle), Fig. 12: the QUADRANT codes
+S_X = QUADRANT.code(QUADRANT.S_X)
+S_U = QUADRANT.code(QUADRANT.S_U)
+U_S = QUADRANT.code(QUADRANT.U_S)
+U_X = QUADRANT.code(QUADRANT.U_X)
+QUADRANT_LABELS = {
+    QUADRANT.code(getattr(QUADRANT, n)): m.split(":")[0] for n, m in QUADRANT.messages().items()
+}
 """Labels of the quadrant codes of Fig. 12: steady state (S stable, U unstable) / cycle
 (U unstable, S stable, x none)."""
 
 
-class QuadrantMap(eqx.Module):
+class QuadrantMap(ResultModule):
     r"""The $K_1$-$K_3$ plane of the cubic analysis (Figs. 12, 15).
 
     Arrays have shape `(len(K3), len(K1))`.
@@ -298,7 +303,7 @@ class QuadrantMap(eqx.Module):
     **Fields:**
 
     - `K1`, `K3`: the axes.
-    - `code`: [`jaxfric.S_X`][] (0, "S/x": $K_1 > 0, K_3 \ge 0$), `S_U` (1, "S/U": stable steady
+    - `code`: a [`jaxfric.QUADRANT`][] code: [`jaxfric.S_X`][] (0, "S/x": $K_1 > 0, K_3 \ge 0$), `S_U` (1, "S/U": stable steady
       state inside an unstable cycle, $K_1 > 0 > K_3$), `U_S` (2, "U/S": unstable steady state
       inside a stable cycle, $K_1 < 0 < K_3$), `U_X` (3, "U/x"); see `QUADRANT_LABELS`.
     - `amplitude`: $A_2 = \sqrt{-4K_1/(3K_3)}$ (eq. 36), NaN where $K_1K_3 \ge 0$.
@@ -363,7 +368,7 @@ def quadrant_map(
     )
 
 
-class FrictionPlaneMap(eqx.Module):
+class FrictionPlaneMap(ResultModule):
     r"""A section of friction-parameter space at fixed $k_2$ (Fig. 17): signed distances from the
     planes $S_1$ and $S_2$ (eqs. 48-49) and the quadrant codes.
 

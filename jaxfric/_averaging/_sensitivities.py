@@ -14,6 +14,7 @@ from jaxtyping import Array, ArrayLike
 
 from .._friction import AbstractFrictionLaw
 from .._oscillator import BeltOscillator
+from .._report import ResultModule
 from ._amplitude import _rate_scalar
 from ._common import (
     batch_shape,
@@ -50,7 +51,7 @@ def _with_slope_perturbation(osc: BeltOscillator, eps) -> BeltOscillator:
     )
 
 
-class Sensitivities(eqx.Module):
+class Sensitivities(ResultModule):
     r"""Derivatives of the averaging results with respect to every parameter (result of
     [`jaxfric.sensitivities`][]).
 

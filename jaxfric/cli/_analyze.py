@@ -81,7 +81,7 @@ def analyze(osc, *, border="D", method="sliding", amax=2.0) -> dict:
             "kind": st.kind,
         },
         "cubic_coefficients": {"K1": _f(K.K1), "K2": _f(K.K2), "K3": _f(K.K3)},
-        "averaging": av.summary(),
+        "averaging": av.to_dict(),
     }
     value = jf.hopf_border(osc, border)
     hb = {"parameter": border, "value": _f(value), "current": _f(osc.parameter(border))}

@@ -127,7 +127,7 @@ def run(args) -> int:
             f"  averaged cycle: A = {_f(c.amplitude):.6g}, "
             f"{'stable' if bool(c.stable) else 'unstable'}, {c.validity}"
         )
-    summary["averaging"] = dict(av.summary(), hopf_border_D=border)
+    summary["averaging"] = dict(av.to_dict(), hopf_border_D=border)
     steps.update(1)
 
     print("== Periodic orbits by shooting (exact system) ==")
