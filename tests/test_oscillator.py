@@ -214,11 +214,11 @@ def test_check_state():
         check_state(jnp.array([0.0, np.nan]))
 
 
-def test_scales_summary_is_plain_floats_of_the_closed_forms():
+def test_scales_to_dict_is_plain_floats_of_the_closed_forms():
     osc = jf.BeltOscillator.from_physical(
         m=2.0, c=8e6, d=300.0, N=4000.0, v0=0.5, law=jf.ExponentialDecay(0.25, 0.15, 2.0)
     )
-    s = osc.scales.summary()
+    s = osc.scales.to_dict()
     assert all(type(v) is float for v in s.values())
     assert s["omega0"] == pytest.approx(2000.0, rel=1e-15)
     assert s["L"] == pytest.approx(5e-4, rel=1e-15)
