@@ -122,7 +122,7 @@ def osc():
 
 def test_solution_codes_repr_summary_dict(osc):
     y0 = jnp.array([[0.3, 0.0], [10.0, 3.0]])
-    sol = jf.simulate(osc, y0, 40.0, dt=0.01, max_steps=64)
+    sol = jf.simulate(osc, y0, 40.0, dt=0.01, max_steps=64, throw=False)
     assert isinstance(sol.result, jf.RESULTS)
     np.testing.assert_array_equal(sol.success, [False, False])
     assert jf.RESULTS.name_of(sol.result) == ["max_steps_reached"] * 2
@@ -135,7 +135,9 @@ def test_solution_codes_repr_summary_dict(osc):
     s = sol.summary()
     assert isinstance(s, str) and s.startswith("Solution") and "max_steps_reached" in s
     # a non-finite state is reported, and inf first-stick times become null in JSON
-    bad = jf.simulate(osc, jnp.array([[10.0, 3.0]]), 9000.0, dt=3.0, switch="smooth", eps=0.1)
+    bad = jf.simulate(
+        osc, jnp.array([[10.0, 3.0]]), 9000.0, dt=3.0, switch="smooth", eps=0.1, throw=False
+    )
     assert jf.RESULTS.name_of(bad.result) == ["nonfinite"]
     assert not bool(bad.success[0])
     assert _json(bad)["result"] == ["nonfinite"]
