@@ -137,9 +137,7 @@ class _Meta(type(eqx.Enumeration)):
         """Message(s) of an item or of integer code(s), shaped as `name_of`."""
         msgs = [cls._index_to_message[i] for i in range(len(cls))]
         idx = cls._indices(x)
-        out = np.vectorize(lambda i: msgs[i] if 0 <= i < len(msgs) else None, otypes=[object])(
-            idx
-        )
+        out = np.vectorize(lambda i: msgs[i] if 0 <= i < len(msgs) else None, otypes=[object])(idx)
         return out.item() if out.ndim == 0 else out.tolist()
 
     # backwards compatible spellings of the old `jaxfric.RESULTS` object
@@ -156,7 +154,9 @@ def _entries_doc(cls) -> None:
     """Append the entries (name, code, message) to an enumeration's docstring."""
     codes = cls._code_table()
     lines = [
-        f"    - `{n}`" + (f": {' '.join(m.split(chr(10) * 2)[0].split())}" if m else "") + f" (code {c})"
+        f"    - `{n}`"
+        + (f": {' '.join(m.split(chr(10) * 2)[0].split())}" if m else "")
+        + f" (code {c})"
         for n, c, m in zip(cls.names(), codes.tolist(), cls.messages().values(), strict=True)
     ]
     cls.__doc__ = (cls.__doc__ or "") + "\n\n    **Entries:**\n\n" + "\n".join(lines) + "\n"

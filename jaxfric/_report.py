@@ -100,7 +100,9 @@ def _fmt(v: Any) -> str:
 def values_repr(module: eqx.Module) -> str:
     """`ClassName(field=value, ...)` with the values of the arrays (long ones abbreviated as
     NumPy prints them) and enumeration items by name."""
-    body = ", ".join(f"{f.name}={_fmt(getattr(module, f.name))}" for f in dataclasses.fields(module))
+    body = ", ".join(
+        f"{f.name}={_fmt(getattr(module, f.name))}" for f in dataclasses.fields(module)
+    )
     return f"{type(module).__name__}({body})"
 
 

@@ -106,8 +106,9 @@ def test_deprecated_spellings_warn():
         assert jf.RESULTS.success is jf.RESULTS.successful
     with pytest.warns(DeprecationWarning, match="jaxfric.RESULTS"):
         assert jf.ORBIT_RESULTS is jf.RESULTS
-    osc = jf.BeltOscillator.from_physical(m=2.0, c=25e6, d=400.0, N=9000.0, v0=1.0,
-                                          law=jf.ExponentialDecay(0.5, 0.2, 1.0))
+    osc = jf.BeltOscillator.from_physical(
+        m=2.0, c=25e6, d=400.0, N=9000.0, v0=1.0, law=jf.ExponentialDecay(0.5, 0.2, 1.0)
+    )
     with pytest.warns(DeprecationWarning, match="to_dict"):
         old = osc.scales.summary()
     assert old == osc.scales.to_dict()
@@ -232,20 +233,33 @@ def test_orbit_branches_and_diagram_to_dict(osc):
     # a branch and a diagram assembled from these pieces: NaN (no Hopf point) becomes null
     one = lambda x: jnp.atleast_1d(jnp.asarray(x))  # noqa: E731
     br = jf.CycleBranch(
-        parameter_name="D", parameter=one(0.03), section_amplitude=one(c.section_amplitude),
-        velocity_amplitude=one(c.velocity_amplitude), velocity_max=one(c.velocity_max),
-        period=one(c.period), multiplier=one(c.multiplier), stable=one(c.stable),
-        touches_stick=one(c.touches_stick), hopf=jnp.asarray(jnp.nan), folds=(),
-        grazing=jnp.asarray(jnp.nan), grazing_amplitude=jnp.asarray(jnp.nan),
+        parameter_name="D",
+        parameter=one(0.03),
+        section_amplitude=one(c.section_amplitude),
+        velocity_amplitude=one(c.velocity_amplitude),
+        velocity_max=one(c.velocity_max),
+        period=one(c.period),
+        multiplier=one(c.multiplier),
+        stable=one(c.stable),
+        touches_stick=one(c.touches_stick),
+        hopf=jnp.asarray(jnp.nan),
+        folds=(),
+        grazing=jnp.asarray(jnp.nan),
+        grazing_amplitude=jnp.asarray(jnp.nan),
         stop_reason="range",
     )
     db = _json(br)
     assert db["hopf"] is None and db["stop_reason"] == "range"
     assert "CycleBranch" in br.summary() and "f64[" not in repr(br)
     bd = jf.NumericalBifurcationDiagram(
-        parameter_name="D", branches=(br,), stick_slip=ssb, parameter_grid=ssb.parameter,
-        averaged=None, linear_border=jnp.asarray(jnp.nan),
-        extended_damping=2 * ssb.parameter + osc.friction_slope(), V0=jnp.full(2, osc.V0),
+        parameter_name="D",
+        branches=(br,),
+        stick_slip=ssb,
+        parameter_grid=ssb.parameter,
+        averaged=None,
+        linear_border=jnp.asarray(jnp.nan),
+        extended_damping=2 * ssb.parameter + osc.friction_slope(),
+        V0=jnp.full(2, osc.V0),
     )
     dd = _json(bd)
     assert dd["linear_border"] is None and len(dd["branches"]) == 1
