@@ -65,6 +65,14 @@ from ._basins import (
 )
 from ._cache import enable_compilation_cache as enable_compilation_cache
 from ._deprecated import module_getattr as _module_getattr
+from ._enum import (
+    BASIN_LABELS as BASIN_LABELS,
+    CYCLE_VALIDITY as CYCLE_VALIDITY,
+    MODE as MODE,
+    PORTRAIT as PORTRAIT,
+    QUADRANT as QUADRANT,
+    RESULTS as RESULTS,
+)
 from ._fit import (
     compare_laws as compare_laws,
     fit_friction as fit_friction,
@@ -94,7 +102,6 @@ from ._friction import (
 )
 from ._integrate import (
     ButcherTableau as ButcherTableau,
-    RESULTS as RESULTS,
     SaveAt as SaveAt,
     simulate as simulate,
     SLIP_BACKWARD as SLIP_BACKWARD,
@@ -115,7 +122,6 @@ from ._orbits import (
     LimitCycle as LimitCycle,
     numerical_bifurcation_diagram as numerical_bifurcation_diagram,
     NumericalBifurcationDiagram as NumericalBifurcationDiagram,
-    ORBIT_RESULTS as ORBIT_RESULTS,
     return_map as return_map,
     ReturnMap as ReturnMap,
     stick_slip_branch as stick_slip_branch,
@@ -162,5 +168,6 @@ __getattr__ = _module_getattr(
             "scipy.stats.t.ppf (student_t_quantile is internal)",
         ),
         "label_name": (_basins._codes.label_name, "the basin label codes' names"),
+        "ORBIT_RESULTS": (RESULTS, "jaxfric.RESULTS"),
     },
 )

@@ -49,7 +49,7 @@ def oscillator_parameters(osc) -> dict:
     }
     sc = getattr(osc, "scales", None)
     if sc is not None:
-        out["physical"] = {k: _f(v) for k, v in sc.summary().items()}
+        out["physical"] = {k: _f(v) for k, v in sc.to_dict().items()}
     return out
 
 

@@ -551,7 +551,7 @@ def test_trajectory_fit_smooth_switch_short_recording():
     ts, xi, _ = _recording(osc, y0, 8.0, 60, 0.002, 0, dt=0.02, switch="smooth", eps=1e-3)
     osc0 = osc.replace(mu_inf=0.23, dmu=0.17, alpha=3.0)
     fit = jf.fit_trajectory(osc0, ts, xi, y0=y0, switch="smooth", eps=1e-3, dt=0.02)
-    assert int(fit.result) == 0
+    assert bool(fit.result == jf.FIT_RESULTS.successful)
     truth = np.array([0.25, 0.15, 3.6])
     ci = np.asarray(fit.ci95)
     assert np.all((ci[:, 0] <= truth) & (truth <= ci[:, 1])), (fit.values, ci)
@@ -576,7 +576,7 @@ def test_trajectory_fit_exact_switch_stick_slip_recording():
     fit = jf.fit_trajectory(
         osc0, ts, xi, y0=y0, switch="exact", dt=0.02, params=("mu_inf", "dmu", "alpha", "D")
     )
-    assert int(fit.result) == 0
+    assert bool(fit.result == jf.FIT_RESULTS.successful)
     truth = np.array([0.25, 0.15, 3.6, 0.03])
     ci = np.asarray(fit.ci95)
     assert np.all((ci[:, 0] <= truth) & (truth <= ci[:, 1])), (fit.values, ci)
@@ -629,7 +629,7 @@ def test_trajectory_fit_exact_switch_on_finer_exact_data(seed):
     assert int(sol.n_sticks) >= 2
     osc0 = osc.replace(mu_inf=0.23, dmu=0.17, alpha=3.0)
     fit = jf.fit_trajectory(osc0, ts, xi, y0=y0, switch="exact", dt=0.01)
-    assert int(fit.result) == 0
+    assert bool(fit.result == jf.FIT_RESULTS.successful)
     truth = np.array([0.25, 0.15, 3.6])
     ci = np.asarray(fit.ci95)
     assert np.all((ci[:, 0] <= truth) & (truth <= ci[:, 1])), (fit.values, ci)

@@ -36,6 +36,7 @@ import numpy as np
 
 from .._checks import is_concrete
 from .._deprecated import renamed_kwargs, warn_deprecated
+from .._enum import RESULTS as _RESULTS
 from .._integrate import (
     _C_REVERSE,
     _cast_osc,
@@ -47,9 +48,10 @@ from .._integrate import (
     STOP_SECTION,
     STOP_STICK,
 )
-from .._orbits import find_limit_cycles, LimitCycle, ORBIT_RESULTS, StickSlipCycle
+from .._orbits import find_limit_cycles, LimitCycle, StickSlipCycle
 from .._orbits._search import polish_multisection, sign_changes
 from .._oscillator import BeltOscillator
+from .._report import ResultModule
 from ._classify import label_states, MAX_CYCLES, Tables
 from ._codes import _CONTINUE, SLIDING_CYCLE, STEADY_SLIDING, STICK_SLIP
 
@@ -205,7 +207,7 @@ def return_map_numeric(osc, amplitudes, *, dt=0.05, t_cap=200.0):
     return np.where(ret, r["A"], np.nan), np.where(ret, r["t"], np.nan), st
 
 
-class Attractors(eqx.Module):
+class Attractors(ResultModule):
     """The attractors and the section structure used to label a basin map.
 
     **Fields:**
@@ -560,7 +562,7 @@ def _cycle_result(xs, c, mult, stable, label, resid, trace):
         touches_stick=False,
         residual=float(resid),
         section_state=np.array([xs + float(c), 0.0]),
-        result=int(ORBIT_RESULTS.success),
+        result=_RESULTS.successful,
         label=int(label),
         orbit=orbit,
     )
@@ -583,11 +585,11 @@ def _stick_slip_result(osc, tr, exists, fate, x_exit, V0):
         stick_time = (x_exit - x_hit) / V0
         orbit = np.concatenate([orbit, [[x_hit, V0], [x_exit, V0]]])
         period = slip_time + stick_time
-        result = ORBIT_RESULTS.success
+        result = _RESULTS.successful
     else:
         x_hit = slip_time = stick_time = period = nan
         sliding = fate == STEADY_SLIDING or fate >= SLIDING_CYCLE
-        result = ORBIT_RESULTS.decayed if sliding else ORBIT_RESULTS.no_return
+        result = _RESULTS.decayed if sliding else _RESULTS.no_return
     xi_o = orbit[:, 0] if len(orbit) else np.array([nan])
     v_o = orbit[:, 1] if len(orbit) else np.array([nan])
     return StickSlipCycle(
@@ -604,7 +606,7 @@ def _stick_slip_result(osc, tr, exists, fate, x_exit, V0):
         amplitude=float(np.max(np.abs(v_o))),
         position_amplitude=0.5 * float(np.max(xi_o) - np.min(xi_o)),
         n_reversals=nrev,
-        result=int(result),
+        result=result,
         fate=int(fate),
         orbit=orbit,
         section_amplitude=A_e,

@@ -40,6 +40,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from .._deprecated import renamed_kwargs, warn_deprecated
 from .._integrate import _plain_osc, DEFAULT_CHUNK_SIZE, resolve_devices
+from .._report import ResultModule
 from . import _checkpoint
 from ._attractors import Attractors, find_attractors
 from ._classify import label_states
@@ -233,7 +234,7 @@ def _osc_description(osc) -> dict:
 
 
 # ----------------------------------------------------------------------------- result
-class BasinMap(eqx.Module):
+class BasinMap(ResultModule):
     r"""A basin map: one label per initial state, with its coordinates and parameters.
 
     **Fields:**

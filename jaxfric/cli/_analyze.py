@@ -81,7 +81,7 @@ def analyze(osc, *, border="D", method="sliding", amax=2.0) -> dict:
             "kind": st.kind,
         },
         "cubic_coefficients": {"K1": _f(K.K1), "K2": _f(K.K2), "K3": _f(K.K3)},
-        "averaging": av.summary(),
+        "averaging": av.to_dict(),
     }
     value = jf.hopf_border(osc, border)
     hb = {"parameter": border, "value": _f(value), "current": _f(osc.parameter(border))}
@@ -94,7 +94,7 @@ def analyze(osc, *, border="D", method="sliding", amax=2.0) -> dict:
     out["hopf_border"] = hb
     if sc is not None:
         out["physical"] = {
-            **sc.summary(),
+            **sc.to_dict(),
             "steady_state_x": _f(osc.steady_state() * sc.L),
             "extended_damping_d_plus_N_slope": _f(st.extended_damping * sc.m * sc.omega0),
         }

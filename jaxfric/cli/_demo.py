@@ -56,7 +56,7 @@ def oscillator_summary(osc) -> dict:
     }
     sc = osc.scales
     if sc is not None:
-        out["physical"] = sc.summary()
+        out["physical"] = sc.to_dict()
     return out
 
 
@@ -126,7 +126,7 @@ def run(args) -> int:
             f"  averaged cycle: A = {_f(c.amplitude):.6g}, "
             f"{'stable' if bool(c.stable) else 'unstable'}, {c.validity}"
         )
-    summary["averaging"] = dict(av.summary(), hopf_border_D=border)
+    summary["averaging"] = dict(av.to_dict(), hopf_border_D=border)
     steps.update(1)
 
     print("== Periodic orbits by shooting (exact system) ==")
