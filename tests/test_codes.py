@@ -299,7 +299,7 @@ def test_averaging_results_codes_and_to_dict():
     assert json.loads(json.dumps(old, allow_nan=False)) == d
     K = jf.cubic_coefficients(osc)
     assert _json(K)["K1"] == pytest.approx(float(K.K1), rel=1e-15)
-    bd = jf.bifurcation_diagram(osc, "D", jnp.array([0.02, 0.04]))
+    bd = jf.averaged_bifurcation_diagram(osc, "D", jnp.array([0.02, 0.04]))
     assert jf.PORTRAIT.name_of(bd.portrait_code) == [
         jf.PORTRAIT.name_of(jf.PORTRAIT.code(osc.replace(D=D).linear_stability().portrait))
         for D in (0.02, 0.04)

@@ -99,7 +99,7 @@ def limit_cycle(
     amplitude step and `max_newton` iterations.
 
     **Returns:** a [`jaxfric.LimitCycle`][] (fields with the shape of `amplitude`). Check
-    `result == 0` and `residual`; a failed Newton iteration gives `result = no_return`.
+    `result == jf.RESULTS.successful` and `residual`; a failed Newton iteration gives `result = no_return`.
     """
     A0 = jnp.atleast_1d(jnp.asarray(amplitude, _dtype(osc)))
     dt = _default_dt(dt, solver)
@@ -113,7 +113,13 @@ def limit_cycle(
     cyc = eqx.tree_at(
         lambda c: c.result,
         cyc,
-        RESULTS.where(bad & (cyc.result == RESULTS.successful), RESULTS.no_return, cyc.result),
+        RESULTS.from_code(
+            jnp.where(
+                bad & (cyc.result == RESULTS.successful),
+                RESULTS.code(RESULTS.no_return),
+                RESULTS.code(cyc.result),
+            )
+        ),
     )
     if jnp.ndim(amplitude) == 0:
         cyc = jax.tree.map(lambda x: x[0], cyc)
