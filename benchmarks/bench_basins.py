@@ -328,7 +328,9 @@ def case_samples(n, cfg, rng):
     osc = jf.BeltOscillator.paper_example(D=0.037)
     att = jf.find_attractors(osc)
     xg, vg = jf.basin_grid(osc, (2, 2))
-    s = jf.UniformSamples(n=n, x_range=(xg[0], xg[-1]), v_range=(vg[0], vg[-1]), key=jax.random.key(1))
+    s = jf.UniformSamples(
+        n=n, x_range=(xg[0], xg[-1]), v_range=(vg[0], vg[-1]), key=jax.random.key(1)
+    )
     bm, t_fast = timed(lambda: jf.basins(osc, s, attractors=att), cfg["repeat"])
     states = bm.states
     fast = measurement("jaxfric fast", f"all {n} samples", t_fast)

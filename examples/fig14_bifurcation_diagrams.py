@@ -61,6 +61,8 @@ for ax, osc, rng, tag in (
         if ex.any()
         else "  no stick-slip cycle on the grid"
     )
-    jp.numerical_bifurcation_figure(bd, ax=ax, title=f"Fig. 14{tag}: {av.hopf_type} Hopf bifurcation")
+    jp.numerical_bifurcation_figure(
+        bd, ax=ax, title=f"Fig. 14{tag}: {av.hopf_type} Hopf bifurcation"
+    )
     ax.set_xlabel("damping $D$")
 _common.save(fig, opts, "fig14_bifurcation_diagrams.png")

@@ -41,11 +41,14 @@ print(f"wrote {csv_path} ({v.size} points)")
 w, mu_m = jf.load_friction_csv(csv_path)  # speeds back in m/s
 fit = jf.fit_friction("exponential", w, mu_m)
 print(fit.summary())
-for name, val, lohi, t in zip(fit.names, np.asarray(fit.values), np.asarray(fit.ci95),
-                              [0.25, 0.15, 2.0]):
+for name, val, lohi, t in zip(
+    fit.names, np.asarray(fit.values), np.asarray(fit.ci95), [0.25, 0.15, 2.0]
+):
     inside = lohi[0] <= t <= lohi[1]
-    print(f"  {name}: {val:.5g}, 95 % interval [{lohi[0]:.5g}, {lohi[1]:.5g}]; "
-          f"true {t} {'inside' if inside else 'OUTSIDE'}")
+    print(
+        f"  {name}: {val:.5g}, 95 % interval [{lohi[0]:.5g}, {lohi[1]:.5g}]; "
+        f"true {t} {'inside' if inside else 'OUTSIDE'}"
+    )
 
 # %% Which law describes the data best?
 cmp = jf.compare_laws(["exponential", "rational", "stribeck"], w, mu_m, warn=False)
@@ -57,6 +60,12 @@ cons = jf.stability_consequences(fit, osc, n_samples=500 if opts.quick else 4000
 print(cons.summary())
 
 # %% Figure
-fig = jp.fit_figure(fit, w, mu_m, speed_unit="mm/s", speed_factor=1e3,
-                    title="Fit of the exponential law (eq. 2) to a measured curve (Fig. 5)")
+fig = jp.fit_figure(
+    fit,
+    w,
+    mu_m,
+    speed_unit="mm/s",
+    speed_factor=1e3,
+    title="Fit of the exponential law (eq. 2) to a measured curve (Fig. 5)",
+)
 _common.save(fig, opts, "fit_mu_curve.png")

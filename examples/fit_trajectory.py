@@ -45,9 +45,13 @@ tau1 = float(truth.from_physical_time(duration))
 n_dense = 10 * n
 tau_d = jnp.linspace(0.0, tau1, n_dense + 1)  # dense grid; every 10th point is a sample
 kw = dict(dt=0.005, max_steps=2 * round((tau_off + tau1) / 0.005) + 4 * n_dense + 2048)
-ref = jf.simulate(truth, truth.stick_exit_state(), tau_off + tau1,
-                  saveat=jf.SaveAt(ts=jnp.concatenate([jnp.array([tau_off]), tau_off + tau_d[1:]])),
-                  **kw)
+ref = jf.simulate(
+    truth,
+    truth.stick_exit_state(),
+    tau_off + tau1,
+    saveat=jf.SaveAt(ts=jnp.concatenate([jnp.array([tau_off]), tau_off + tau_d[1:]])),
+    **kw,
+)
 y_start = ref.ys[0]
 tau = tau_d[10::10]
 t_s = np.asarray(truth.to_physical_time(tau))  # seconds
@@ -77,12 +81,17 @@ for label, fit in fits.items():
     print(f"{label}: {fit.summary()}")
     v_scale = float(truth.scales.velocity)
     a, a_se = float(fit.values[2]) / v_scale, float(fit.stderr[2]) / v_scale
-    print(f"  decay rate a = alpha / (omega0 L) = {a:.4g} +- {a_se:.2g} s/m (truth 2 s/m); "
-          f"noise estimate s L = {1e6 * float(fit.sigma) * L:.3g} um (truth 1 um)")
-    for k, val, (lo, hi), tv in zip(names, np.asarray(fit.values), np.asarray(fit.ci95),
-                                    true_values):
-        print(f"  {k:<7} {val:.5g} in [{lo:.5g}, {hi:.5g}]; true {tv:.5g} "
-              f"{'inside' if lo <= tv <= hi else 'OUTSIDE'}")
+    print(
+        f"  decay rate a = alpha / (omega0 L) = {a:.4g} +- {a_se:.2g} s/m (truth 2 s/m); "
+        f"noise estimate s L = {1e6 * float(fit.sigma) * L:.3g} um (truth 1 um)"
+    )
+    for k, val, (lo, hi), tv in zip(
+        names, np.asarray(fit.values), np.asarray(fit.ci95), true_values
+    ):
+        print(
+            f"  {k:<7} {val:.5g} in [{lo:.5g}, {hi:.5g}]; true {tv:.5g} "
+            f"{'inside' if lo <= tv <= hi else 'OUTSIDE'}"
+        )
 
 # %% The fitted trajectory on the dense grid (same shapes as the recording: no recompilation)
 fit = fits["exact switch"]
@@ -115,8 +124,13 @@ for j, ((label, f), dy) in enumerate(zip(fits.items(), (0.0, 0.15))):
     ci = np.asarray(f.ci95) / true_values[:, None]
     y = np.arange(len(names)) + dy
     axp.errorbar(rel, y, xerr=np.abs(ci.T - rel), fmt="os"[j], capsize=4, label=label)
-axp.plot(np.asarray([start.parameter(k) for k in names], float) / true_values,
-         np.arange(len(names)) - 0.2, "x", color="gray", label="start of the fit")
+axp.plot(
+    np.asarray([start.parameter(k) for k in names], float) / true_values,
+    np.arange(len(names)) - 0.2,
+    "x",
+    color="gray",
+    label="start of the fit",
+)
 axp.axvline(1.0, color="k", lw=1, ls="--", label="truth")
 axp.set_yticks(np.arange(len(names)), labels)
 axp.set_xlabel("estimate / truth (95 % interval)")

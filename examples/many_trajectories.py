@@ -37,8 +37,10 @@ xg, vg = jf.basin_grid(osc, (n, n))
 y0 = jnp.stack(jnp.meshgrid(xg, vg, indexing="xy"), axis=-1)  # (n_v, n_x, 2)
 max_steps = 2 * round(t1 / dt) + 1024  # fixed, so that the warm-up call shares the compilation
 kw = dict(dt=dt, switch="exact", max_steps=max_steps, throw=False)  # failures counted below
-print(f"{y0.shape[0] * y0.shape[1]} initial states, t1 = {t1:g}, dt = {dt:g} "
-      f"({len(jax.devices())} device(s): {jax.devices()[0].platform})")
+print(
+    f"{y0.shape[0] * y0.shape[1]} initial states, t1 = {t1:g}, dt = {dt:g} "
+    f"({len(jax.devices())} device(s): {jax.devices()[0].platform})"
+)
 
 # %% Warm-up (compilation only: every lane is done after one step), then the timed run
 t = time.perf_counter()
@@ -50,8 +52,10 @@ sol.y1.block_until_ready()
 t_run = time.perf_counter() - t
 n_states = y0.shape[0] * y0.shape[1]
 steps = np.asarray(sol.n_steps)
-print(f"compilation {t_compile:.2f} s; run {t_run:.2f} s: {n_states / t_run:.4g} trajectories/s, "
-      f"{steps.sum() / t_run:.4g} steps/s ({steps.mean():.0f} steps per trajectory)")
+print(
+    f"compilation {t_compile:.2f} s; run {t_run:.2f} s: {n_states / t_run:.4g} trajectories/s, "
+    f"{steps.sum() / t_run:.4g} steps/s ({steps.mean():.0f} steps per trajectory)"
+)
 ok = np.asarray(sol.success)
 print(f"all trajectories successful: {bool(ok.all())} ({int((~ok).sum())} failed)")
 
@@ -59,17 +63,27 @@ print(f"all trajectories successful: {bool(ok.all())} ({int((~ok).sum())} failed
 fst = np.asarray(sol.first_stick_time)
 nst = np.asarray(sol.n_sticks)
 sticks = np.isfinite(fst)
-print(f"fraction that sticks before t1: {sticks.mean():.4f}; first-stick time median "
-      f"{np.median(fst[sticks]):.3g}, max {fst[sticks].max():.3g}")
-print(f"stick phases before t1: up to {nst.max()}; final mode stick in "
-      f"{np.mean(np.asarray(sol.mode1) == jf.STICK):.3f} of the lanes")
+print(
+    f"fraction that sticks before t1: {sticks.mean():.4f}; first-stick time median "
+    f"{np.median(fst[sticks]):.3g}, max {fst[sticks].max():.3g}"
+)
+print(
+    f"stick phases before t1: up to {nst.max()}; final mode stick in "
+    f"{np.mean(np.asarray(sol.mode1) == jf.STICK):.3f} of the lanes"
+)
 
 # %% Figure
 fig, axes = plt.subplots(1, 2, figsize=(12, 5), layout="constrained", sharey=True)
 ax = axes[0]
 pos = np.where(sticks & (fst > 0), fst, np.nan)
-m = ax.pcolormesh(xg, vg, pos, shading="nearest", cmap="viridis",
-                  norm=plt.matplotlib.colors.LogNorm(vmin=max(np.nanmin(pos), 1e-2), vmax=t1))
+m = ax.pcolormesh(
+    xg,
+    vg,
+    pos,
+    shading="nearest",
+    cmap="viridis",
+    norm=plt.matplotlib.colors.LogNorm(vmin=max(np.nanmin(pos), 1e-2), vmax=t1),
+)
 fig.colorbar(m, ax=ax, label=r"first-stick time $\tau$ (dimensionless)")
 ax.set_title(f"Time to the first stick ({n} x {n} states, white: no stick before {t1:g})")
 ax = axes[1]
@@ -82,6 +96,8 @@ for ax, c in zip(axes, ("k", "w")):
     ax.set_xlabel(r"$\xi_0$")
     ax.legend(fontsize=8, loc="lower left")
 axes[0].set_ylabel(r"$\xi'_0$")
-fig.suptitle(f"jf.simulate on {n_states} initial states, paper example at D = 0.04 "
-             f"({n_states / t_run:.3g} trajectories/s after {t_compile:.1f} s compilation)")
+fig.suptitle(
+    f"jf.simulate on {n_states} initial states, paper example at D = 0.04 "
+    f"({n_states / t_run:.3g} trajectories/s after {t_compile:.1f} s compilation)"
+)
 _common.save(fig, opts, "many_trajectories.png")

@@ -56,8 +56,14 @@ def row(label, ad, fd):
     return rel
 
 
-LABELS = {"D": "$D$", "V0": "$V_0$", "mu_inf": r"$\mu_\infty$", "dmu": r"$\Delta\mu$",
-          "alpha": r"$\alpha$", "slope": r"$\mu'(V_0)$"}
+LABELS = {
+    "D": "$D$",
+    "V0": "$V_0$",
+    "mu_inf": r"$\mu_\infty$",
+    "dmu": r"$\Delta\mu$",
+    "alpha": r"$\alpha$",
+    "slope": r"$\mu'(V_0)$",
+}
 header = f"  {'derivative':<24} {'autodiff':>15} {'central FD':>15}   rel. diff"
 
 # %% 1-2. Averaging: Hopf border and cycle amplitude (jf.sensitivities)

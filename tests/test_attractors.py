@@ -62,7 +62,9 @@ def test_belt_cycle_vs_shooting_and_a_stick_vs_scipy(belt_att):
     # the unstable cycle of the labeller's RK4 map agrees with the order-8 shooting to RK4
     # accuracy
     (c,) = att.cycles
-    (ref,) = [r for r in jf.find_limit_cycles(osc, amplitude_range=(0.5, 1.5)) if not r.touches_stick]
+    (ref,) = [
+        r for r in jf.find_limit_cycles(osc, amplitude_range=(0.5, 1.5)) if not r.touches_stick
+    ]
     assert abs(c.section_amplitude - float(ref.section_amplitude)) < 1e-6
     assert not c.stable and c.multiplier > 1
     assert c.multiplier == pytest.approx(float(ref.multiplier), rel=1e-4)

@@ -34,7 +34,9 @@ def _section_states(osc, amps):
 def test_paper_d004_inside_steady_outside_stick_slip(paper04):
     osc, att = paper04
     # independent reference: the orbits engineer's shooting (Dopri8, Newton) for the cycle
-    (cyc,) = [c for c in jf.find_limit_cycles(osc, amplitude_range=(0.02, 0.5)) if not c.touches_stick]
+    (cyc,) = [
+        c for c in jf.find_limit_cycles(osc, amplitude_range=(0.02, 0.5)) if not c.touches_stick
+    ]
     A_ref = float(cyc.section_amplitude)
     assert not bool(cyc.stable)
     # averaging (THEORY eq. 18, closed form with I1) puts it near 0.24 too
@@ -61,7 +63,9 @@ def test_paper_d004_inside_steady_outside_stick_slip(paper04):
 
 def test_paper_d004_boundary_on_section_at_shooting_amplitude(paper04):
     osc, att = paper04
-    (cyc,) = [c for c in jf.find_limit_cycles(osc, amplitude_range=(0.02, 0.5)) if not c.touches_stick]
+    (cyc,) = [
+        c for c in jf.find_limit_cycles(osc, amplitude_range=(0.02, 0.5)) if not c.touches_stick
+    ]
     A_ref = float(cyc.section_amplitude)
     amps = np.linspace(0.05, 0.45, 201)  # resolution 0.002
     bm = jf.basins(osc, _section_states(osc, amps), attractors=att)
@@ -93,7 +97,9 @@ def test_supercritical_cubic_inside_goes_to_stable_cycle(cubic_super):
     osc, att = cubic_super
     st = osc.linear_stability()
     assert float(st.extended_damping) < 0  # unstable steady state
-    cycles = [c for c in jf.find_limit_cycles(osc, amplitude_range=(0.02, 0.45)) if not c.touches_stick]
+    cycles = [
+        c for c in jf.find_limit_cycles(osc, amplitude_range=(0.02, 0.45)) if not c.touches_stick
+    ]
     assert len(cycles) == 1 and bool(cycles[0].stable)
     A_ref = float(cycles[0].section_amplitude)
     (mine,) = att.cycles

@@ -60,9 +60,7 @@ def test_retired_lane_is_the_core_section_crossing(paper04):
     lab, _, t_end, xi_end, v_end = (np.asarray(a) for a in f(osc, tb, xi, v))
     assert np.all(lab == jf.STEADY_SLIDING)
     st = core.init_lanes(osc, xi, v, 0.0)
-    st = jax.jit(
-        lambda s: core.run_lanes(osc, s, 1e3, dt=float(tb.dt), stop_at_section=True)
-    )(st)
+    st = jax.jit(lambda s: core.run_lanes(osc, s, 1e3, dt=float(tb.dt), stop_at_section=True))(st)
     assert np.all(np.asarray(st.stop) == core.STOP_SECTION)
     np.testing.assert_array_equal(t_end, np.asarray(st.t))
     np.testing.assert_array_equal(xi_end, np.asarray(st.xi))

@@ -24,8 +24,20 @@ from jaxfric.cli import build_parser, main
 
 
 SUBCOMMANDS = sorted(build_parser()._subparsers._group_actions[0].choices)
-BELT_FLAGS = ["--D", "0.05", "--V0", "1.5", "--law", "exponential", "--law-param", "mu_inf=0.5",
-              "--law-param", "dmu=0.5", "--law-param", "alpha=2"]
+BELT_FLAGS = [
+    "--D",
+    "0.05",
+    "--V0",
+    "1.5",
+    "--law",
+    "exponential",
+    "--law-param",
+    "mu_inf=0.5",
+    "--law-param",
+    "dmu=0.5",
+    "--law-param",
+    "alpha=2",
+]
 SMALL_GRID = ["--range", "xi=-2:2:9", "--range", "xi_dot=0:2:7"]
 
 
@@ -184,9 +196,7 @@ def test_demo_quick_writes_every_figure_and_library_numbers(tmp_path):
     fr = s["basins"]["fractions"]
     assert sum(fr.values()) == pytest.approx(1.0, abs=1e-12)
     assert fr["steady sliding"] > 0 and fr["stick-slip"] > 0
-    assert s["basins"]["min_disturbance"] == pytest.approx(
-        float(c.section_amplitude), rel=0.1
-    )
+    assert s["basins"]["min_disturbance"] == pytest.approx(float(c.section_amplitude), rel=0.1)
     assert np.isfinite(s["elapsed_seconds"])
 
 
@@ -213,8 +223,22 @@ def test_a_flag_replaces_only_its_quantity_or_its_alternative(capsys):
     assert o["d"] == pytest.approx(2 * 0.03 * math.sqrt(25e6 * 1.0), rel=1e-14)
     assert (o["m"], o["c"], o["N"], o["v0"]) == (1.0, 25e6, 9000.0, 1.0)
     # --omega0 replaces c; a law flag of the same law keeps the other law parameters
-    assert main(["config", "show", "--json", "--preset", "paper", "--omega0", "4000",
-                 "--law-param", "alpha=3"]) == 0
+    assert (
+        main(
+            [
+                "config",
+                "show",
+                "--json",
+                "--preset",
+                "paper",
+                "--omega0",
+                "4000",
+                "--law-param",
+                "alpha=3",
+            ]
+        )
+        == 0
+    )
     rec = _json_out(capsys)
     assert rec["oscillator"]["c"] == pytest.approx(1.0 * 4000.0**2, rel=1e-14)
     assert rec["law"] == {"name": "exponential", "mu_inf": 0.25, "dmu": 0.15, "alpha": 3.0}
@@ -230,7 +254,9 @@ def test_config_show_toml_reads_back_to_the_same_oscillator(tmp_path, capsys):
     path.write_text(toml)
     assert main(["analyze", "--json", "--config", str(path)]) == 0
     a = _json_out(capsys)
-    assert main(["analyze", "--json", "--preset", "paper", "--m", "2", "--law-param", "dmu=0.2"]) == 0
+    assert (
+        main(["analyze", "--json", "--preset", "paper", "--m", "2", "--law-param", "dmu=0.2"]) == 0
+    )
     b = _json_out(capsys)
     assert a["dimensionless"] == b["dimensionless"]
     assert a["averaging"] == b["averaging"]
@@ -290,16 +316,16 @@ def test_basins_belt_equals_the_library_and_writes_netcdf(tmp_path, capsys):
     assert ds.attrs["jaxfric_version"] == jf.__version__
     assert ds.attrs["command"].startswith("jaxfric basins --D 0.05")
     assert json.loads(ds.attrs["parameters"])["law_parameters"] == {
-        "mu_inf": 0.5, "dmu": 0.5, "alpha": 2.0
+        "mu_inf": 0.5,
+        "dmu": 0.5,
+        "alpha": 2.0,
     }
     assert ds.attrs["D"] == 0.05 and ds.attrs["law"] == "ExponentialDecay"
     fr = dict(zip(ds["label"].values.tolist(), ds["fraction"].values.tolist()))
     for k, v in bm.fractions.items():
         assert fr[k] == pytest.approx(v, abs=0)
     ds.close()
-    data = json.loads(
-        (out / "basins.json").read_text(), parse_constant=lambda c: pytest.fail(c)
-    )
+    data = json.loads((out / "basins.json").read_text(), parse_constant=lambda c: pytest.fail(c))
     # a grid has no standard error: null, not NaN
     assert data["labels"]["steady sliding"]["stderr"] is None
     assert (out / "basins.png").stat().st_size > 1000
@@ -315,8 +341,18 @@ def test_basins_user_toml_physical_ranges_and_samples(tmp_path, capsys):
     L, vel = float(osc.scales.L), float(osc.scales.velocity)
     out = tmp_path / "b"
     # ranges in m and m/s for a physical specification
-    args = ["basins", "--config", str(path), "--range", f"x={-0.5 * L}:{1.0 * L}:6",
-            "--range", f"x_dot={-0.6 * vel}:{0.6 * vel}:5", "--out", str(out), "--json"]
+    args = [
+        "basins",
+        "--config",
+        str(path),
+        "--range",
+        f"x={-0.5 * L}:{1.0 * L}:6",
+        "--range",
+        f"x_dot={-0.6 * vel}:{0.6 * vel}:5",
+        "--out",
+        str(out),
+        "--json",
+    ]
     assert main(args) == 0
     res = _json_out(capsys)
     bm = jf.basins(osc, (np.linspace(-0.5, 1.0, 6), np.linspace(-0.6, 0.6, 5)))
@@ -325,13 +361,27 @@ def test_basins_user_toml_physical_ranges_and_samples(tmp_path, capsys):
     assert res["labels"]["stick-slip"]["fraction"] == pytest.approx(bm.fractions[jf.STICK_SLIP])
     # random samples with a seed, fractions with standard errors
     out2 = tmp_path / "s"
-    args = ["basins", "--config", str(path), "--samples", "40", "--seed", "3", "--out", str(out2),
-            "-q"]
+    args = [
+        "basins",
+        "--config",
+        str(path),
+        "--samples",
+        "40",
+        "--seed",
+        "3",
+        "--out",
+        str(out2),
+        "-q",
+    ]
     assert main(args) == 0
     capsys.readouterr()
     xg, vg = jf.basin_grid(osc, (2, 2))
-    ref = jf.basins(osc, jf.UniformSamples(n=40, x_range=(xg[0], xg[-1]),
-                                           v_range=(vg[0], vg[-1]), key=jax.random.key(3)))
+    ref = jf.basins(
+        osc,
+        jf.UniformSamples(
+            n=40, x_range=(xg[0], xg[-1]), v_range=(vg[0], vg[-1]), key=jax.random.key(3)
+        ),
+    )
     got = jf.open_result(out2 / "basins.nc")
     np.testing.assert_array_equal(got["labels"].values, ref.labels)
     assert got["labels"].dims == ("sample",)
@@ -342,12 +392,24 @@ def test_basins_user_toml_physical_ranges_and_samples(tmp_path, capsys):
 
 def test_sweep_belt_equals_the_library(tmp_path, capsys):
     out = tmp_path / "sw"
-    args = ["sweep", *BELT_FLAGS, "--range", "D=0.04:0.06:2", "--range", "xi=-2:2:6",
-            "--range", "xi_dot=0:2:5", "--out", str(out), "-q"]
+    args = [
+        "sweep",
+        *BELT_FLAGS,
+        "--range",
+        "D=0.04:0.06:2",
+        "--range",
+        "xi=-2:2:6",
+        "--range",
+        "xi_dot=0:2:5",
+        "--out",
+        str(out),
+        "-q",
+    ]
     assert main(args) == 0
     capsys.readouterr()
-    ref = jf.basin_sweep(_belt(), "D", np.linspace(0.04, 0.06, 2),
-                         (np.linspace(-2, 2, 6), np.linspace(0, 2, 5)))
+    ref = jf.basin_sweep(
+        _belt(), "D", np.linspace(0.04, 0.06, 2), (np.linspace(-2, 2, 6), np.linspace(0, 2, 5))
+    )
     ds = jf.open_result(out / "sweep_D.nc")
     np.testing.assert_allclose(ds["fraction"].values, ref.fractions, rtol=0, atol=0)
     np.testing.assert_array_equal(ds["D"].values, [0.04, 0.06])
@@ -360,7 +422,9 @@ def test_fit_user_toml_equals_the_library(tmp_path, capsys):
     w = np.linspace(0.02, 2.0, 25)
     mu = 0.25 + 0.15 * np.exp(-2.0 * w) + 0.002 * np.sin(7 * w)
     csv_path = tmp_path / "mu.csv"
-    csv_path.write_text("v [m/s],mu\n" + "".join(f"{float(a)!r},{float(b)!r}\n" for a, b in zip(w, mu)))
+    csv_path.write_text(
+        "v [m/s],mu\n" + "".join(f"{float(a)!r},{float(b)!r}\n" for a, b in zip(w, mu))
+    )
     cfg = tmp_path / "user.toml"
     cfg.write_text(USER_TOML)
     out = tmp_path / "fit"
@@ -390,8 +454,9 @@ def test_bifurcation_belt_and_user_toml_equal_the_library(tmp_path, capsys):
     osc = _belt()
     bd = jf.numerical_bifurcation_diagram(osc.replace(D=0.03), "D", (0.02, 0.04), n=5)
     ds = jf.open_result(out / "bifurcation_D.nc")
-    np.testing.assert_allclose(ds["stick_slip_period"].values,
-                               np.asarray(bd.stick_slip.cycles.period), rtol=1e-12)
+    np.testing.assert_allclose(
+        ds["stick_slip_period"].values, np.asarray(bd.stick_slip.cycles.period), rtol=1e-12
+    )
     assert ds.attrs["linear_border"] == pytest.approx(float(bd.linear_border), rel=1e-12)
     cfg = tmp_path / "user.toml"
     cfg.write_text(USER_TOML)
@@ -414,8 +479,11 @@ def test_files_honour_the_umask(tmp_path, capsys):
         assert main(["analyze", "--preset", "belt", "--out", str(out), "-q"]) == 0
         capsys.readouterr()
         assert (out / "analysis.json").stat().st_mode & 0o777 == 0o664
-        ds = jf.to_dataset(jf.stability_map(_belt(), ("D", np.linspace(0, 0.1, 3)),
-                                            ("alpha", np.linspace(1, 3, 2))))
+        ds = jf.to_dataset(
+            jf.stability_map(
+                _belt(), ("D", np.linspace(0, 0.1, 3)), ("alpha", np.linspace(1, 3, 2))
+            )
+        )
         jf.save_result(ds, out / "m.nc")
         assert (out / "m.nc").stat().st_mode & 0o777 == 0o664
     finally:
@@ -423,8 +491,10 @@ def test_files_honour_the_umask(tmp_path, capsys):
 
 
 def test_importing_jaxfric_plot_keeps_the_backend():
-    code = ("import matplotlib; matplotlib.use('svg'); import jaxfric.plot; "
-            "assert matplotlib.get_backend().lower() == 'svg', matplotlib.get_backend()")
+    code = (
+        "import matplotlib; matplotlib.use('svg'); import jaxfric.plot; "
+        "assert matplotlib.get_backend().lower() == 'svg', matplotlib.get_backend()"
+    )
     env = {k: v for k, v in os.environ.items() if k != "MPLBACKEND"}
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert r.returncode == 0, r.stderr
@@ -454,8 +524,12 @@ def _write(tmp, name, text):
 
 def _bad_cases(tmp):
     """(argv, words the message must contain)."""
-    good_csv = _write(tmp, "ok.csv", "v [m/s],mu\n" + "".join(
-        f"{0.1 * k},{0.25 + 0.15 * math.exp(-0.2 * k)}\n" for k in range(1, 12)))
+    good_csv = _write(
+        tmp,
+        "ok.csv",
+        "v [m/s],mu\n"
+        + "".join(f"{0.1 * k},{0.25 + 0.15 * math.exp(-0.2 * k)}\n" for k in range(1, 12)),
+    )
     empty_csv = _write(tmp, "empty.csv", "")
     header_csv = _write(tmp, "header.csv", "v [m/s],mu\n")
     cols_csv = _write(tmp, "cols.csv", "time,force\n1,2\n3,4\n5,6\n")
@@ -465,10 +539,18 @@ def _bad_cases(tmp):
     key_toml = _write(tmp, "key.toml", "[oscillator]\nmass = 1.0\n")
     top_toml = _write(tmp, "top.toml", "[belt]\nv0 = 1.0\n")
     units_toml = _write(tmp, "units.toml", 'units = "imperial"\n[oscillator]\nD = 0.1\nV0 = 1\n')
-    mixed_toml = _write(tmp, "mixed.toml", 'units = "dimensionless"\n[oscillator]\nm = 1.0\n'
-                        "c = 1.0\nd = 0.1\nN = 1.0\nv0 = 1.0\n[law]\nname = \"cubic\"\n")
-    both_toml = _write(tmp, "both.toml", "[oscillator]\nm = 1.0\nc = 1e6\nomega0 = 1e3\nd = 1\n"
-                       'N = 1.0\nv0 = 1.0\n[law]\nname = "exponential"\n')
+    mixed_toml = _write(
+        tmp,
+        "mixed.toml",
+        'units = "dimensionless"\n[oscillator]\nm = 1.0\n'
+        'c = 1.0\nd = 0.1\nN = 1.0\nv0 = 1.0\n[law]\nname = "cubic"\n',
+    )
+    both_toml = _write(
+        tmp,
+        "both.toml",
+        "[oscillator]\nm = 1.0\nc = 1e6\nomega0 = 1e3\nd = 1\n"
+        'N = 1.0\nv0 = 1.0\n[law]\nname = "exponential"\n',
+    )
     law_toml = _write(tmp, "law.toml", '[oscillator]\nD = 0.1\nV0 = 1.0\n[law]\nname = "coulomb"\n')
     existing = tmp / "existing"
     existing.mkdir()
@@ -476,10 +558,15 @@ def _bad_cases(tmp):
     a_file = _write(tmp, "a_file", "x")
     b = ["basins", "--preset", "belt"]
     cases = [
-        (["analyze", "--law", "coulomb", "--D", "0.1", "--V0", "1"], ["unknown friction law", "coulomb"]),
+        (
+            ["analyze", "--law", "coulomb", "--D", "0.1", "--V0", "1"],
+            ["unknown friction law", "coulomb"],
+        ),
         (["analyze", "--preset", "belt", "--law-param", "beta=2"], ["unknown parameter", "beta"]),
-        (["analyze", "--preset", "cubic", "--law", "exponential", "--law-param", "k1=2"],
-         ["unknown parameter", "k1"]),
+        (
+            ["analyze", "--preset", "cubic", "--law", "exponential", "--law-param", "k1=2"],
+            ["unknown parameter", "k1"],
+        ),
         (["analyze", "--preset", "belt", "--law-param", "alpha"], ["NAME=VALUE"]),
         (["analyze", "--preset", "belt", "--law-param", "alpha=fast"], ["alpha", "number"]),
         (["analyze", "--preset", "paper", "--d", "-1"], ["d", ">= 0"]),
@@ -516,22 +603,61 @@ def _bad_cases(tmp):
         ([*b, "--out", str(existing)], ["exists", "--overwrite"]),
         ([*b, "--out", os.path.join(a_file, "sub")], ["not a folder"]),
         ([*b, "--dpi", "0", "--out", str(tmp / "o12")], ["--dpi"]),
-        (["sweep", "--preset", "belt", "--range", "D=-0.1:0.1:3", "--out", str(tmp / "o13")],
-         ["damping ratio", ">= 0"]),
-        (["sweep", "--preset", "belt", "--range", "D=0:0.1:3", "--range", "V0=1:2:3",
-          "--out", str(tmp / "o14")], ["one parameter"]),
-        (["bifurcation", "--preset", "belt", "--range", "alpha=2:1:3", "--out", str(tmp / "o15")],
-         ["LO must be below HI"]),
-        (["bifurcation", "--preset", "belt", "--range", "E=1:2:3", "--out", str(tmp / "o16")],
-         ["unknown name", "E"]),
-        (["bifurcation", "--preset", "belt", "--range", "alpha=1:2:1", "--out", str(tmp / "o17")],
-         ["at least 2"]),
+        (
+            ["sweep", "--preset", "belt", "--range", "D=-0.1:0.1:3", "--out", str(tmp / "o13")],
+            ["damping ratio", ">= 0"],
+        ),
+        (
+            [
+                "sweep",
+                "--preset",
+                "belt",
+                "--range",
+                "D=0:0.1:3",
+                "--range",
+                "V0=1:2:3",
+                "--out",
+                str(tmp / "o14"),
+            ],
+            ["one parameter"],
+        ),
+        (
+            [
+                "bifurcation",
+                "--preset",
+                "belt",
+                "--range",
+                "alpha=2:1:3",
+                "--out",
+                str(tmp / "o15"),
+            ],
+            ["LO must be below HI"],
+        ),
+        (
+            ["bifurcation", "--preset", "belt", "--range", "E=1:2:3", "--out", str(tmp / "o16")],
+            ["unknown name", "E"],
+        ),
+        (
+            [
+                "bifurcation",
+                "--preset",
+                "belt",
+                "--range",
+                "alpha=1:2:1",
+                "--out",
+                str(tmp / "o17"),
+            ],
+            ["at least 2"],
+        ),
         (["fit", empty_csv, "--out", str(tmp / "o18")], ["empty"]),
         (["fit", header_csv, "--out", str(tmp / "o19")], ["data rows"]),
         (["fit", cols_csv, "--out", str(tmp / "o20")], ["column"]),
         (["fit", nan_csv, "--out", str(tmp / "o21")], ["finite"]),
         (["fit", str(tmp / "nope.csv"), "--out", str(tmp / "o22")], ["no such file"]),
-        (["fit", good_csv, "--law", "coulomb", "--out", str(tmp / "o23")], ["unknown friction law"]),
+        (
+            ["fit", good_csv, "--law", "coulomb", "--out", str(tmp / "o23")],
+            ["unknown friction law"],
+        ),
         (["fit", good_csv, "--compare", "rational,colomb", "--out", str(tmp / "o24")], ["colomb"]),
         (["fit", good_csv, "--fix", "beta", "--out", str(tmp / "o25")], ["--fix", "beta"]),
         (["fit", good_csv, "--bound", "alpha=3:1", "--out", str(tmp / "o26")], ["--bound"]),
@@ -565,9 +691,23 @@ def test_malformed_invocations_exit_2_with_a_message_and_write_nothing(tmp_path,
 def test_errors_in_a_subprocess_have_no_traceback(tmp_path):
     env = dict(os.environ, JAXFRIC_NO_CACHE="1")
     r = subprocess.run(
-        [sys.executable, "-m", "jaxfric.cli", "basins", "--law", "coulomb", "--D", "0.1",
-         "--V0", "1", "--out", str(tmp_path / "o")],
-        capture_output=True, text=True, env=env,
+        [
+            sys.executable,
+            "-m",
+            "jaxfric.cli",
+            "basins",
+            "--law",
+            "coulomb",
+            "--D",
+            "0.1",
+            "--V0",
+            "1",
+            "--out",
+            str(tmp_path / "o"),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
     )
     assert r.returncode == 2
     assert r.stderr.startswith("jaxfric basins: error: unknown friction law 'coulomb'")
@@ -576,10 +716,12 @@ def test_errors_in_a_subprocess_have_no_traceback(tmp_path):
 
 def test_a_closed_pipe_ends_quietly():
     env = dict(os.environ, JAXFRIC_NO_CACHE="1")
-    code = ("import subprocess, sys; p = subprocess.Popen([sys.executable, '-m', 'jaxfric.cli', "
-            "'config', 'presets'], stdout=subprocess.PIPE, stderr=subprocess.PIPE); "
-            "p.stdout.read(10); p.stdout.close(); err = p.stderr.read().decode(); "
-            "rc = p.wait(); print(rc); print(err)")
+    code = (
+        "import subprocess, sys; p = subprocess.Popen([sys.executable, '-m', 'jaxfric.cli', "
+        "'config', 'presets'], stdout=subprocess.PIPE, stderr=subprocess.PIPE); "
+        "p.stdout.read(10); p.stdout.close(); err = p.stderr.read().decode(); "
+        "rc = p.wait(); print(rc); print(err)"
+    )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     rc, _, err = r.stdout.partition("\n")
     assert "Traceback" not in err and "BrokenPipe" not in err, err

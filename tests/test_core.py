@@ -99,7 +99,8 @@ def test_stop_at_stick_is_simulates_first_stick(paper04):
 
 
 @pytest.mark.parametrize(
-    "solver, order, hs", [("dopri8", 8, (1.2, 0.6)), ("tsit5", 5, (0.2, 0.1)), ("dopri5", 5, (0.2, 0.1))]
+    "solver, order, hs",
+    [("dopri8", 8, (1.2, 0.6)), ("tsit5", 5, (0.2, 0.1)), ("dopri5", 5, (0.2, 0.1))],
 )
 def test_tableau_local_order(solver, order, hs):
     osc = jf.BeltOscillator.paper_example(D=0.04)

@@ -484,8 +484,17 @@ def test_cli_fit_with_oscillator_and_comparison(tmp_path, capsys):
     from jaxfric.cli import main
 
     csv_path = _write(tmp_path, _csv_text(W, _data(18)))
-    args = ["fit", csv_path, "--compare", "rational", "--no-figure", "--draws", "200",
-            "--out", str(tmp_path / "out")]
+    args = [
+        "fit",
+        csv_path,
+        "--compare",
+        "rational",
+        "--no-figure",
+        "--draws",
+        "200",
+        "--out",
+        str(tmp_path / "out"),
+    ]
     for k, v in OSC_PHYS.items():
         args += [f"--{k}", str(v)]
     rc = main(args)

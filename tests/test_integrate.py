@@ -497,7 +497,9 @@ def test_result_codes_and_throw():
     with pytest.raises(RuntimeError, match="max_steps"):
         jf.simulate(osc, y0, 20.0, max_steps=50, throw=True)
     # RK4 with dt = 3 is unstable for the oscillator: the state overflows to inf
-    bad = jf.simulate(osc, jnp.array([[10.0, 3.0]]), 9000.0, dt=3.0, switch="smooth", eps=0.1, throw=False)
+    bad = jf.simulate(
+        osc, jnp.array([[10.0, 3.0]]), 9000.0, dt=3.0, switch="smooth", eps=0.1, throw=False
+    )
     assert jf.RESULTS.name_of(bad.result) == ["nonfinite"]
     assert np.all(np.isfinite(np.asarray(bad.y1)))  # frozen at the last finite state
     assert jf.RESULTS.name(jf.RESULTS.nonfinite) == "nonfinite"

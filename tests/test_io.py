@@ -42,8 +42,12 @@ def test_basin_map_netcdf_round_trip_with_units_and_provenance(belt, tmp_path):
         for key in ("created", "platform", "parameters"):
             assert back.attrs[key]
         p = json.loads(back.attrs["parameters"])
-        assert p == {"D": 0.05, "V0": 1.5, "law": "ExponentialDecay",
-                     "law_parameters": {"mu_inf": 0.5, "dmu": 0.5, "alpha": 2.0}}
+        assert p == {
+            "D": 0.05,
+            "V0": 1.5,
+            "law": "ExponentialDecay",
+            "law_parameters": {"mu_inf": 0.5, "dmu": 0.5, "alpha": 2.0},
+        }
         # fractions: label counts over the grid
         for code, f in zip(back["label"].values, back["fraction"].values):
             assert f == np.mean(bm.labels == code)
@@ -88,8 +92,12 @@ def test_stability_map_and_fit_datasets():
 
 
 def test_strict_json_has_null_for_missing_values(tmp_path):
-    data = {"a": float("nan"), "b": [np.inf, 1.0, np.float32(2.5)], "c": np.array([1, 2]),
-            "d": np.bool_(True)}
+    data = {
+        "a": float("nan"),
+        "b": [np.inf, 1.0, np.float32(2.5)],
+        "c": np.array([1, 2]),
+        "d": np.bool_(True),
+    }
     text = _io.dumps_json(data)
     assert json.loads(text) == {"a": None, "b": [None, 1.0, 2.5], "c": [1, 2], "d": True}
     old = os.umask(0o027)

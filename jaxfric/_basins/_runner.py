@@ -76,7 +76,9 @@ class UniformSamples(eqx.Module):
     def __init__(self, n, x_range, v_range, key=None, *, seed=None):
         if seed is not None or isinstance(key, int | np.integer):
             if seed is not None and key is not None:
-                raise TypeError("UniformSamples() got both seed= (deprecated) and key=; pass only key=")
+                raise TypeError(
+                    "UniformSamples() got both seed= (deprecated) and key=; pass only key="
+                )
             seed = key if seed is None else seed
             warn_deprecated(
                 "UniformSamples(seed=<int>) is deprecated; use UniformSamples(key=jax.random.key(seed))"

@@ -108,9 +108,7 @@ def _exact_propose(
     located = jnp.where(sticks, _C_TO_STICK, _C_REVERSE)
     if stop_at_section:
         located = jnp.where(on_sec, _C_SECTION, located)
-    refine_case = jnp.where(
-        converged, located, jnp.where(before, _C_REFINE, _C_REFINE_PAST)
-    )
+    refine_case = jnp.where(converged, located, jnp.where(before, _C_REFINE, _C_REFINE_PAST))
     fresh_case = jnp.where(trunc, _C_SLIP_END, _C_SLIP)
     # seed of the first trial step of a new event (a crossing of w = 0 or of the section, or
     # the extremum of a possible touch)
@@ -143,9 +141,7 @@ def _exact_propose(
     slip_case = jnp.where(refining, refine_case, fresh_case)
     case = jnp.where(stick, jnp.where(exits, _C_EXIT, _C_STUCK), slip_case)
     # finiteness from the RK proposal and the event correction; stick lanes are analytic
-    finite = stick | (
-        jnp.isfinite(xi1) & jnp.isfinite(v1) & jnp.isfinite(a1) & jnp.isfinite(delta)
-    )
+    finite = stick | (jnp.isfinite(xi1) & jnp.isfinite(v1) & jnp.isfinite(a1) & jnp.isfinite(delta))
     active = (st.result == RESULTS.success) & (st.t < t_target) & (st.stop == STOP_NONE)
     case = jnp.where(active, jnp.where(finite, case, _C_NONFINITE), _C_FROZEN)
     return _Proposal(xi1, v1, a1, case.astype(jnp.int32), h, delta, theta)

@@ -31,7 +31,6 @@ class _Codes:
 RESULTS = _Codes()
 
 
-
 # why a lane stopped before its target time (LaneState.stop; 0 = it did not)
 STOP_NONE = 0
 STOP_SECTION = 1  # first crossing of the section xi' = 0 (downwards, so xi > xi_S)
@@ -101,9 +100,7 @@ def _plain_osc(osc: BeltOscillator, dtype=None) -> BeltOscillator:
             return osc
 
     def cast(x):
-        if isinstance(x, float) or (
-            eqx.is_array(x) and jnp.issubdtype(x.dtype, jnp.floating)
-        ):
+        if isinstance(x, float) or (eqx.is_array(x) and jnp.issubdtype(x.dtype, jnp.floating)):
             return jnp.asarray(x, dtype)
         return x
 

@@ -56,7 +56,6 @@ DP5 = ButcherTableau(
 )
 
 
-
 def _from_diffrax(name: str, order: int, diffrax_tableau) -> ButcherTableau:
     """A diffrax tableau (`c` without the leading 0, `a_lower` rows, `b_sol`) as a
     ButcherTableau with Python floats; trailing stages of zero weight that are not needed for

@@ -104,7 +104,9 @@ def limit_cycle(
     A0 = jnp.atleast_1d(jnp.asarray(amplitude, _dtype(osc)))
     dt = _default_dt(dt, solver)
     ms = _max_steps(max_time, dt)
-    A, ok = _newton_cycles(plain(osc), A0.ravel(), *_traced(osc, dt, ms), solver, rtol, atol, max_newton)
+    A, ok = _newton_cycles(
+        plain(osc), A0.ravel(), *_traced(osc, dt, ms), solver, rtol, atol, max_newton
+    )
     A = jnp.where(A > 0, A, A0.ravel())
     rm = return_map(osc, A, dt=dt, max_time=max_time, solver=solver, derivative=True)
     cyc = _cycle_from_map(osc, rm)
