@@ -1,3 +1,4 @@
+import os
 import pathlib
 
 import jax
@@ -5,6 +6,9 @@ import pytest
 
 
 jax.config.update("jax_enable_x64", True)
+# The tests never use a persistent compilation cache (the CLI, called in-process by some tests,
+# would turn it on for the whole worker): every run compiles from scratch, as CI and a new user do.
+os.environ["JAXFRIC_NO_CACHE"] = "1"
 
 # Long tests listed by node id in slow_ids.txt join the slow set, so the quick suite (plain
 # `pytest`) stays within about two minutes on a 2-core CPU; `pytest -m slow` runs them.

@@ -597,7 +597,7 @@ def test_trajectory_fit_second_fit_does_not_recompile(monkeypatch):
     # the data, y0, the starting oscillator, the bounds (free vs interval) and eps
     import equinox as eqx
 
-    import jaxfric._fit as fitmod
+    import jaxfric._fit._trajectory as fitmod
 
     counted = eqx.debug.assert_max_traces(fitmod._trajectory_solve, max_traces=1)
     monkeypatch.setattr(fitmod, "_trajectory_kernel", eqx.filter_jit(counted))
