@@ -40,14 +40,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import shutil
 import subprocess
 import sys
 import tempfile
 import time
 
-from _machine import cpu_model
+from _machine import finish_record, run_record
 
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -166,39 +165,7 @@ print("LATENCY-RESULT " + json.dumps(out), flush=True)
 """
 
 
-def _loadavg():
-    try:
-        return list(os.getloadavg())
-    except OSError:
-        return None
-
-
-def _git_commit():
-    try:
-        return subprocess.run(
-            ["git", "-C", ROOT, "rev-parse", "HEAD"], capture_output=True, text=True, check=True
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return None
-
-
-def _versions():
-    import diffrax
-    import equinox
-    import jax
-    import numpy
-
-    import jaxfric
-
-    return {
-        "python": platform.python_version(),
-        "jax": jax.__version__,
-        "jaxlib": getattr(__import__("jaxlib"), "__version__", None),
-        "diffrax": diffrax.__version__,
-        "equinox": equinox.__version__,
-        "numpy": numpy.__version__,
-        "jaxfric": jaxfric.__version__,
-    }
+DISTS = ("jax", "jaxlib", "diffrax", "equinox", "optimistix", "numpy", "scipy", "jaxfric")
 
 
 def _cache_entries(folder):
@@ -262,7 +229,7 @@ def workloads(quick, out_dir):
                 "name": "analyze",
                 "kind": "cli",
                 "script": script,
-                "argv": ["jaxfric", "analyze", "--paper"],
+                "argv": ["jaxfric", "analyze", "--preset", "paper"],
             },
             {"name": "demo", "kind": "cli", "script": script, "argv": ["jaxfric", *demo_args]},
         ]
@@ -277,14 +244,21 @@ def workloads(quick, out_dir):
     return w, peer, n5, n20
 
 
-def ratio(results, num, den, field="seconds_wall_outside"):
+def ratio(results, num, den, field="seconds_wall_outside", den_field=None):
+    """`results[num][field] / results[den][den_field or field]`, stored with both measurements
+    whole (as every benchmark of this package stores its ratios); None if either child failed."""
     a, b = results.get(num), results.get(den)
-    if not a or not b or a.get(field) is None or b.get(field) is None:
+    if not a or not b or a.get("error") or b.get("error"):
+        return None  # a failed or timed-out child enters no ratio
+    den_field = den_field or field
+    if a.get(field) is None or b.get(den_field) is None:
         return None
     return {
-        "numerator": {"measurement": num, "field": field, "value": a[field]},
-        "denominator": {"measurement": den, "field": field, "value": b[field]},
-        "ratio": a[field] / b[field],
+        "value": a[field] / b[den_field],
+        "of": field,
+        "denominator_of": den_field,
+        "numerator": {"measurement": num, **a},
+        "denominator": {"measurement": den, **b},
     }
 
 
@@ -302,12 +276,8 @@ def main():
     )
     result = {
         "benchmark": "latency",
-        "quick": args.quick,
-        "commit": _git_commit(),
-        "machine": {"cpu_model": cpu_model(), "nproc": os.cpu_count(), "os": platform.platform()},
-        "load_average_start": _loadavg(),
-        "versions": _versions(),
-        "time_start": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "mode": "quick" if args.quick else "full",
+        "env": run_record(*DISTS),
         "measurements": {},
     }
     meas = result["measurements"]
@@ -333,8 +303,7 @@ def main():
         key = f"{peer['name']}/no_cache"
         print(f"[{time.strftime('%H:%M:%S')}] {key} ...", flush=True)
         meas[key] = run_child(peer, {}, timeout)
-    result["load_average_end"] = _loadavg()
-    result["time_end"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    finish_record(result["env"])
     b5, b20, pk = f"belt_{n5}", f"belt_{n20}", f"peer_diffrax_{n5}/no_cache"
     ratios = {
         "belt_small_empty_over_warm": ratio(meas, f"{b5}/empty_cache", f"{b5}/warm_cache"),
@@ -345,31 +314,24 @@ def main():
         "belt_small_after_import_empty_over_warm": ratio(
             meas, f"{b5}/empty_cache", f"{b5}/warm_cache", "seconds_after_import"
         ),
-        "peer_first_call_over_belt_small_after_import_empty": None,
+        "peer_first_call_over_belt_small_after_import_empty": ratio(
+            meas, pk, f"{b5}/empty_cache", "seconds_first_call", "seconds_after_import"
+        ),
         "demo_empty_over_warm": ratio(meas, "demo/empty_cache", "demo/warm_cache"),
     }
-    a, b = meas.get(pk, {}), meas.get(f"{b5}/empty_cache", {})
-    if a.get("seconds_first_call") is not None and b.get("seconds_after_import") is not None:
-        ratios["peer_first_call_over_belt_small_after_import_empty"] = {
-            "numerator": {
-                "measurement": pk,
-                "field": "seconds_first_call",
-                "value": a["seconds_first_call"],
-            },
-            "denominator": {
-                "measurement": f"{b5}/empty_cache",
-                "field": "seconds_after_import",
-                "value": b["seconds_after_import"],
-            },
-            "ratio": a["seconds_first_call"] / b["seconds_after_import"],
-        }
     result["ratios"] = {k: v for k, v in ratios.items() if v is not None}
+    result["sizes"] = {
+        "belt_small": n5,
+        "belt_large": n20,
+        "grid": specs[3]["n"],
+        "map": specs[4]["n"],
+    }
     os.makedirs(os.path.dirname(out_path), exist_ok=True)
     with open(out_path, "w") as f:
         json.dump(result, f, indent=2)
     print(f"wrote {out_path}")
     for k, v in result["ratios"].items():
-        print(f"  {k}: {v['ratio']:.3g}")
+        print(f"  {k}: {v['value']:.3g}")
 
 
 if __name__ == "__main__":

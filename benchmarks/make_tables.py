@@ -25,7 +25,7 @@ ROOT = os.path.dirname(HERE)
 RESULTS = os.path.join(HERE, "results")
 READMES = {
     "README.md": ("summary",),
-    os.path.join("benchmarks", "README.md"): ("integrator", "basins"),
+    os.path.join("benchmarks", "README.md"): ("integrator", "basins", "latency"),
 }
 
 
@@ -457,6 +457,100 @@ def basins_block(r, name):
     return L
 
 
+# ====================================================================== latency
+def _lat_target(name, sizes):
+    """(what is compared, target) of a latency workload, from issue 13's targets."""
+    if name == f"belt_{sizes['belt_small']}":
+        return "after import: <= 2.5 s empty, <= 0.5 s warm"
+    if name == f"belt_{sizes['belt_large']}":
+        return f"within 1.3x of belt_{sizes['belt_small']}"
+    if name == "demo":
+        return "wall: <= 15 s empty, <= 8 s warm; peak <= 1500 MB"
+    if name.startswith("fig9_map"):
+        return "second call <= 1 s; <= 300 MB above baseline"
+    return "-"
+
+
+def latency_block(r, name):
+    L = run_header(r, name)
+    meas, sizes = r["measurements"], r["sizes"]
+    L.append(
+        "Every workload in its own fresh process, timed from outside (spawn to exit), on an "
+        "empty and then a warm persistent compilation cache; `after import` is the child's own "
+        "time for the call after `import jaxfric` (for a command, its whole run inside the process); "
+        "peak = the child's VmHWM (for the map, in brackets, above the baseline after the "
+        "import). Seconds and MB."
+    )
+    L.append("")
+    rows = []
+    names = []
+    for key in meas:
+        w = key.split("/", 1)[0]
+        if w not in names:
+            names.append(w)
+    for w in names:
+        e, m = meas.get(f"{w}/empty_cache"), meas.get(f"{w}/warm_cache")
+        if e is None:  # the peer: no cache, first and second call in one process
+            p = meas[f"{w}/no_cache"]
+            rows.append(
+                [
+                    f"{w} (peer: diffrax vmap Tsit5 + tanh, t = 500)",
+                    "failed" if p.get("error") else g(p["seconds_wall_outside"]),
+                    "-" if p.get("error") else f"first call {g(p['seconds_first_call'])}",
+                    "-",
+                    "-" if p.get("error") else f"second call {g(p['seconds_second_call'])}",
+                    "-" if p.get("error") else g(p["vm_hwm_mb"], 4),
+                    "-",
+                ]
+            )
+            continue
+
+        def cells(x):
+            if x.get("error"):
+                return ["failed", "-", "-"]
+            if w == "import":
+                after = f"import {g(x['seconds_import'])}"
+            else:
+                after = g(x.get("seconds_after_import", x.get("seconds_command")))
+            peak = g(x["vm_hwm_mb"], 4)
+            if w.startswith("fig9_map"):
+                peak += f" (+{g(x['hwm_above_baseline_mb'], 3)})"
+            return [g(x["seconds_wall_outside"]), after, peak]
+
+        ce, cw = cells(e), cells(m)
+        label = w + (" (command)" if "seconds_command" in e else "")
+        if "seconds_second_call" in m and not m.get("error"):
+            cw[1] += f" (second call {g(m['seconds_second_call'])})"
+        rows.append(
+            [label, ce[0], ce[1], cw[0], cw[1], f"{ce[2]} / {cw[2]}", _lat_target(w, sizes)]
+        )
+    L += table(
+        [
+            "workload",
+            "empty: wall",
+            "empty: after import",
+            "warm: wall",
+            "warm: after import",
+            "peak MB empty / warm",
+            "target",
+        ],
+        rows,
+    )
+    L.append("")
+    rat = r.get("ratios", {})
+    if rat:
+        L.append("Ratios (each divides the two stored measurements):")
+        L.append("")
+        for k, x in rat.items():
+            L.append(
+                f"- `{k}`: {g(x['value'])} ({x['numerator']['measurement']} "
+                f"{x['of']} / {x['denominator']['measurement']} "
+                f"{x.get('denominator_of', x['of'])})"
+            )
+        L.append("")
+    return L
+
+
 # ====================================================================== summary (README.md)
 def summary_block(ri, ni, rb, nb):
     L = []
@@ -537,11 +631,13 @@ def summary_block(ri, ni, rb, nb):
 def blocks():
     ri, ni = load("integrator")
     rb, nb = load("basins")
+    rl, nl = load("latency")
     missing = ["No stored results of the current benchmark scripts yet."]
     return {
         "integrator": integrator_block(ri, ni) if ri else missing,
         "basins": basins_block(rb, nb) if rb else missing,
         "summary": summary_block(ri, ni, rb, nb) if (ri or rb) else missing,
+        "latency": latency_block(rl, nl) if rl else missing,
     }
 
 

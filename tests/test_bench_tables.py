@@ -47,7 +47,8 @@ def test_ratios_in_the_json_are_their_two_measurements():
     def walk(x):
         if isinstance(x, dict):
             if {"value", "of", "numerator", "denominator"} <= x.keys() and x["value"] is not None:
-                a, b = x["numerator"][x["of"]], x["denominator"][x["of"]]
+                a = x["numerator"][x["of"]]
+                b = x["denominator"][x.get("denominator_of", x["of"])]
                 assert abs(x["value"] - a / b) <= 1e-12 * abs(a / b)
                 assert x["numerator"].get("valid", True) and x["denominator"].get("valid", True)
             for v in x.values():
@@ -57,7 +58,7 @@ def test_ratios_in_the_json_are_their_two_measurements():
                 walk(v)
 
     n = 0
-    for stem in ("integrator", "basins"):
+    for stem in ("integrator", "basins", "latency"):
         r, _ = mt.load(stem)
         if r is not None:
             walk(r)
