@@ -552,7 +552,7 @@ def latency_block(r, name):
 
 
 # ====================================================================== summary (README.md)
-def summary_block(ri, ni, rb, nb):
+def summary_block(ri, ni, rb, nb, rl=None, nl=None):
     L = []
     rows = []
     if ri:
@@ -610,10 +610,47 @@ def summary_block(ri, ni, rb, nb):
                     f"{g(rv(c['speedup_vs_peer']), 3)}x",
                 ]
             )
+    if rl:
+        meas, sz = rl["measurements"], rl["sizes"]
+        b5 = f"belt_{sz['belt_small']}"
+        e, w = meas.get(f"{b5}/empty_cache"), meas.get(f"{b5}/warm_cache")
+        p = meas.get(f"peer_diffrax_{sz['belt_small']}/no_cache")
+        if e and w and not (e.get("error") or w.get("error")):
+            peer = "-"
+            rat = "-"
+            if p and not p.get("error"):
+                peer = (
+                    f"diffrax vmap Tsit5 + `tanh`, t = 500: first call {g(p['seconds_first_call'])} s, "
+                    f"second {g(p['seconds_second_call'])} s"
+                )
+                rat = f"{g(p['seconds_first_call'] / e['seconds_after_import'], 2)}x (first calls)"
+            rows.append(
+                [
+                    f"first `jf.basins` call in a fresh process, belt case, {sz['belt_small']} states",
+                    f"{g(e['seconds_after_import'])} s empty cache, {g(w['seconds_after_import'])} s "
+                    "warm cache (after import, attractor search included)",
+                    peer,
+                    rat,
+                ]
+            )
+        for cmd in ("demo", "analyze"):
+            e, w = meas.get(f"{cmd}/empty_cache"), meas.get(f"{cmd}/warm_cache")
+            if e and w and not (e.get("error") or w.get("error")):
+                rows.append(
+                    [
+                        f"`jaxfric {cmd}` in a fresh process"
+                        + (" (`--quick`)" if rl.get("mode") == "quick" and cmd == "demo" else ""),
+                        f"{g(e['seconds_wall_outside'])} s empty cache, "
+                        f"{g(w['seconds_wall_outside'])} s warm; peak "
+                        f"{g(max(e['vm_hwm_mb'], w['vm_hwm_mb']), 4)} MB",
+                        "-",
+                        "-",
+                    ]
+                )
     L += table(["Benchmark", "jaxfric", "Peer / ceiling", "Ratio"], rows)
     L.append("")
-    src = " and ".join(f"`benchmarks/results/{n}`" for n in (ni, nb) if n)
-    modes = {x.get("mode") for x in (ri, rb) if x}
+    src = " and ".join(f"`benchmarks/results/{n}`" for n in (ni, nb, nl) if n)
+    modes = {x.get("mode") for x in (ri, rb, rl) if x}
     L.append(
         f"All numbers from {src}"
         + (
@@ -636,7 +673,7 @@ def blocks():
     return {
         "integrator": integrator_block(ri, ni) if ri else missing,
         "basins": basins_block(rb, nb) if rb else missing,
-        "summary": summary_block(ri, ni, rb, nb) if (ri or rb) else missing,
+        "summary": summary_block(ri, ni, rb, nb, rl, nl) if (ri or rb or rl) else missing,
         "latency": latency_block(rl, nl) if rl else missing,
     }
 
