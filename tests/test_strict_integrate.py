@@ -1,8 +1,10 @@
 """Strict checks of `jf.simulate` against an independent scipy event-driven reference:
 convergence orders fitted over several steps (DP5 with several events inside one step, custom
-Butcher tableaus of orders 2-4) and a custom copy of RK4 equal to the built-in one."""
+Butcher tableaus of orders 2-4), a custom copy of RK4 equal to the built-in one, and the
+consistency checks of `ButcherTableau` (bad tableaus rejected naming the field)."""
 
 import math
+import re
 
 import jax.numpy as jnp
 import numpy as np
@@ -10,6 +12,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import jaxfric as jf
+from jaxfric._integrate._tableau import SOLVERS
 
 
 def reference(osc, y0, t1, rtol=1e-13, atol=1e-15):
@@ -142,11 +145,58 @@ def test_custom_copy_of_rk4_equals_builtin():
     np.testing.assert_array_equal(np.asarray(a.n_sticks), np.asarray(b.n_sticks))
 
 
-@pytest.mark.xfail(
-    strict=True, reason="simulate accepts a tableau whose weights do not sum to 1 (bad input)"
-)
-def test_inconsistent_tableau_rejected():
-    # b does not sum to one: not a consistent method
-    with pytest.raises(ValueError):
-        bad = jf.ButcherTableau(name="bad", order=2, c=(0.0, 1.0), a=((), (1.0,)), b=(0.5, 0.4))
-        jf.simulate(OSC, jnp.asarray(Y0[0]), 1.0, solver=bad)
+_BAD_TABLEAUS = [
+    # (field named in the error, keyword arguments)
+    ("b", dict(c=(0.0, 1.0), a=((), (1.0,)), b=(0.5, 0.4))),  # weights sum to 0.9
+    ("b", dict(c=(0.0, 0.5), a=((), (0.5,)), b=(0.0, 1.0 + 1e-9))),  # off by 1e-9
+    ("c[1]", dict(c=(0.0, 0.5), a=((), (1.0,)), b=(0.5, 0.5))),  # node is not the row sum
+    ("c[2]", dict(c=(0.0, 0.5, 1.0), a=((), (0.5,), (-1.0, 2.5)), b=(1 / 6, 2 / 3, 1 / 6))),
+    ("c[0]", dict(c=(0.5, 0.5), a=((), (0.5,)), b=(0.5, 0.5))),
+    ("a[1]", dict(c=(0.0, 1.0), a=((), (0.5, 0.5)), b=(0.5, 0.5))),  # implicit (diagonal)
+    ("a[0]", dict(c=(0.0, 1.0), a=((0.0,), (1.0,)), b=(0.5, 0.5))),
+    ("b", dict(c=(0.0, 1.0), a=((), (1.0,)), b=(1.0,))),  # too few weights
+    ("a", dict(c=(0.0, 1.0), a=((),), b=(0.5, 0.5))),  # too few rows
+    ("c", dict(c=(), a=(), b=())),
+    ("b", dict(c=(0.0, 1.0), a=((), (1.0,)), b=(0.5, float("nan")))),
+    ("a[1]", dict(c=(0.0, 1.0), a=((), ("x",)), b=(0.5, 0.5))),
+]
+
+
+@pytest.mark.parametrize("field,kwargs", _BAD_TABLEAUS)
+def test_inconsistent_tableau_rejected_naming_the_field(field, kwargs):
+    with pytest.raises(ValueError, match=rf"ButcherTableau {re.escape(field)} "):
+        jf.ButcherTableau(name="bad", order=2, **kwargs)
+
+
+def test_tableau_order_and_name_checked():
+    ok = dict(c=(0.0, 1.0), a=((), (1.0,)), b=(0.5, 0.5))
+    with pytest.raises(ValueError, match="ButcherTableau order"):
+        jf.ButcherTableau(name="bad", order=0, **ok)
+    with pytest.raises(ValueError, match="ButcherTableau name"):
+        jf.ButcherTableau(name=2, order=2, **ok)
+    # _replace goes through the same checks
+    with pytest.raises(ValueError, match="ButcherTableau b "):
+        HEUN2._replace(b=(0.5, 0.6))
+
+
+@pytest.mark.parametrize("name", ["rk4", "dopri5", "dopri8", "tsit5"])
+def test_builtin_tableaus_are_consistent(name):
+    tab = jf.ButcherTableau(*SOLVERS[name])  # re-built through the checks
+    assert tab == SOLVERS[name]
+    # weights sum to 1 and nodes are the row sums, with compensated sums
+    assert abs(math.fsum(tab.b) - 1.0) < 1e-14
+    for ci, row in zip(tab.c, tab.a):
+        assert abs(math.fsum(row) - ci) < 1e-14
+
+
+def test_consistent_custom_tableaus_accepted_as_lists():
+    tab = jf.ButcherTableau(
+        name="kutta3", order=3, c=[0, 0.5, 1], a=[[], [0.5], [-1, 2]], b=np.array([1, 4, 1]) / 6
+    )
+    assert tab == KUTTA3
+    hash(tab)  # static: usable as a jit static argument
+
+
+def test_simulate_rejects_a_non_tableau_solver():
+    with pytest.raises(ValueError, match="solver must be one of"):
+        jf.simulate(OSC, jnp.asarray(Y0[0]), 1.0, solver=(0.5, 0.5))

@@ -10,19 +10,97 @@ import numpy as np
 from .._deprecated import warn_deprecated
 
 
-class ButcherTableau(NamedTuple):
-    r"""An explicit Runge-Kutta scheme (static structure, hashable).
-
-    **Fields:** `name`, `order`, `c` (nodes), `a` (lower-triangular rows, `a[i]` has `i`
-    entries), `b` (weights). If the last stage is evaluated at the step end with weights `b`
-    (first same as last, FSAL) the step-end derivative is taken from it.
-    """
-
+class _TableauFields(NamedTuple):
     name: str
     order: int
     c: tuple
     a: tuple
     b: tuple
+
+
+# consistency conditions are sums of float rationals: a relative tolerance a few thousand
+# rounding errors wide, scaled by the magnitude of the summed coefficients
+_RTOL = 1e-12
+
+
+def _as_floats(field: str, values) -> tuple:
+    try:
+        out = tuple(float(x) for x in values)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"ButcherTableau {field} must be a sequence of real numbers, got {values!r}"
+        ) from None
+    if not all(np.isfinite(out)):
+        raise ValueError(f"ButcherTableau {field} must be finite, got {values!r}")
+    return out
+
+
+def _close(total: float, target: float, terms) -> bool:
+    scale = max(1.0, abs(target), sum(abs(x) for x in terms))
+    return abs(total - target) <= _RTOL * scale
+
+
+class ButcherTableau(_TableauFields):
+    r"""An explicit Runge-Kutta scheme (static structure, hashable).
+
+    **Fields:** `name`, `order`, `c` (nodes), `a` (lower-triangular rows, `a[i]` has `i`
+    entries), `b` (weights). If the last stage is evaluated at the step end with weights `b`
+    (first same as last, FSAL) the step-end derivative is taken from it.
+
+    The construction checks that the scheme is explicit and consistent: `c`, `a` and `b` have
+    one entry per stage, `a[i]` has exactly `i` entries (strictly lower triangular), `c[0] = 0`,
+    `c[i]` equals the row sum of `a[i]`, and the weights `b` sum to 1 (to a relative
+    tolerance of 1e-12); otherwise a ValueError names the field. Sequences (lists, arrays) are
+    stored as tuples of Python floats.
+    """
+
+    __slots__ = ()
+
+    def __new__(cls, name: str, order: int, c, a, b):
+        if not isinstance(name, str):
+            raise ValueError(f"ButcherTableau name must be a str, got {name!r}")
+        if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 1:
+            raise ValueError(f"ButcherTableau order must be an integer >= 1, got {order!r}")
+        c = _as_floats("c", c)
+        b = _as_floats("b", b)
+        try:
+            rows = list(a)
+        except TypeError:
+            raise ValueError(f"ButcherTableau a must be a sequence of rows, got {a!r}") from None
+        a = tuple(_as_floats(f"a[{i}]", row) for i, row in enumerate(rows))
+        s = len(c)
+        if s == 0:
+            raise ValueError("ButcherTableau c must have at least one stage, got ()")
+        if len(b) != s:
+            raise ValueError(
+                f"ButcherTableau b must have {s} entries (one per stage of c), got {len(b)}"
+            )
+        if len(a) != s:
+            raise ValueError(
+                f"ButcherTableau a must have {s} rows (one per stage of c), got {len(a)}"
+            )
+        for i, row in enumerate(a):
+            if len(row) != i:
+                raise ValueError(
+                    f"ButcherTableau a[{i}] must have exactly {i} entries (an explicit scheme: "
+                    f"strictly lower triangular), got {len(row)}"
+                )
+        if c[0] != 0.0:
+            raise ValueError(f"ButcherTableau c[0] must be 0 (explicit first stage), got {c[0]}")
+        for i, row in enumerate(a):
+            if not _close(sum(row), c[i], row):
+                raise ValueError(
+                    f"ButcherTableau c[{i}] = {c[i]!r} must equal the row sum of a[{i}], "
+                    f"{sum(row)!r}"
+                )
+        if not _close(sum(b), 1.0, b):
+            raise ValueError(f"ButcherTableau b (weights) must sum to 1, got sum {sum(b)!r}")
+        return super().__new__(cls, name, int(order), c, a, b)
+
+    @classmethod
+    def _make(cls, iterable):
+        # `_replace` builds through `_make`: the checks apply there too
+        return cls(*iterable)
 
     @property
     def fsal(self) -> bool:
