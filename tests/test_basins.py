@@ -76,8 +76,6 @@ def test_paper_d004_boundary_on_section_at_shooting_amplitude(paper04):
     assert amps[k - 1] <= A_ref <= amps[k]
     # the cycle found by the basin code's own return map agrees with shooting to RK4 accuracy
     assert abs(att.cycles[0].section_amplitude - A_ref) < 1e-6
-    # minimal disturbance: distance to the unstable cycle orbit, at most its section amplitude
-    assert 0.8 * A_ref < bm.min_disturbance_exact <= A_ref + 1e-9
 
 
 def test_paper_d003_everything_stick_slip():

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import scipy.interpolate
 from helpers import all_laws_dimensionless, all_laws_physical
+from jax.flatten_util import ravel_pytree
 
 import jaxfric as jf
 
@@ -106,16 +107,28 @@ def test_conformance_jit_equals_nojit(name):
 
 
 @pytest.mark.parametrize("name", list(LAWS))
-def test_conformance_finite_gradients_at_zero(name):
+def test_conformance_parameter_gradients_over_speeds_match_central_differences(name):
+    # d/dparams of sum_k mu(w_k) over speeds from the stick line w = 0 into sliding (w = 0 alone
+    # is in test_strict_friction); the tabulated knot speeds fix the domain, only values vary
     law = LAWS[name]
-    g_w = jax.grad(lambda w: law(w))(0.0)
-    assert np.isfinite(float(g_w))
-    g_p = jax.grad(lambda l: l(0.0))(law)
-    for leaf in jax.tree.leaves(g_p):
-        assert np.all(np.isfinite(np.asarray(leaf)))
-    g_p2 = jax.grad(lambda l: jnp.sum(l(jnp.linspace(0.0, 1.0, 5))))(law)
-    for leaf in jax.tree.leaves(g_p2):
-        assert np.all(np.isfinite(np.asarray(leaf)))
+    ws = jnp.array([0.0, 0.23, 0.57, 1.13])
+    params, static = eqx.partition(law, eqx.is_inexact_array)
+    flat, unravel = ravel_pytree(params)
+    flat = np.asarray(flat, np.float64)
+    free = np.arange(flat.size // 2, flat.size) if name == "tabulated" else np.arange(flat.size)
+
+    @jax.jit
+    def total(x):
+        return jnp.sum(eqx.combine(unravel(x), static)(ws))
+
+    grad = np.asarray(jax.grad(total)(jnp.asarray(flat)))
+    assert grad.shape == flat.shape
+    for i in free:
+        h = 1e-6 * max(1.0, abs(flat[i]))
+        e = np.zeros_like(flat)
+        e[i] = h
+        fd = (float(total(flat + e)) - float(total(flat - e))) / (2 * h)
+        assert abs(grad[i] - fd) <= 1e-6 * max(1.0, abs(fd)), (i, grad[i], fd)
 
 
 @pytest.mark.parametrize("name", list(LAWS))

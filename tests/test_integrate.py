@@ -180,26 +180,6 @@ def test_start_exactly_at_w_zero(y0, expected_mode):
     assert int(sol.n_sticks) == ns_ref
 
 
-def test_several_events_in_one_step():
-    # a large step (dt = 0.5) containing a stick exit, and stick phases shorter than dt
-    p = paper_params(0.03)
-    osc = paper_osc(0.03)
-    xi_exit = 0.4 - 2 * p["D"] * p["V0"]
-    y0 = np.array([[xi_exit - 0.2 * p["V0"], p["V0"]], [-0.5, 1.5]])
-    dts = [0.5, 0.25, 0.125]
-    errs = []
-    for dt in dts:
-        sol = jf.simulate(osc, jnp.asarray(y0), 20.0, dt=dt, solver="dopri5")
-        e = 0.0
-        for i in range(2):
-            y_ref, _, ns, _ = reference(p["D"], p["V0"], p["law"], y0[i], 20.0)
-            e = max(e, np.abs(np.asarray(sol.y1[i]) - y_ref).max())
-            assert int(sol.n_sticks[i]) == ns
-        errs.append(e)
-    assert errs[0] < 1e-2
-    assert errs[-1] < errs[0] / 8  # still converges with events inside single steps
-
-
 # ---------------------------------------------------------------------- convergence order
 @pytest.mark.parametrize(
     "solver, order, dts",

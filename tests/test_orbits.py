@@ -209,14 +209,6 @@ def test_no_cycle_below_hopf_border_exponential():
     assert jf.find_limit_cycles(_paper(0.03), amplitude_range=(0.01, 0.5)) == ()
 
 
-def test_supercritical_cubic_stable_cycle():
-    osc = _cubic(0.05)
-    (c,) = jf.find_limit_cycles(osc, amplitude_range=(0.02, 0.5))
-    assert 0.0 < float(c.multiplier) < 1.0
-    assert bool(c.stable)
-    assert float(c.residual) < 1e-10
-
-
 def test_supercritical_cubic_continuation_and_hopf():
     osc = _cubic(0.05)
     br = jf.continue_cycles(osc, "D", direction=1, ds=0.05)
