@@ -67,6 +67,52 @@ def _newton2(fun, x0, tol, max_iter):
     return x, False, max_iter
 
 
+def _refine_fold(evaluate, x0, x1, tol, max_iter=40):
+    r"""The fold between two branch points `x0`, `x1` (scaled $(p, A)$) where $dp/dA$ changes
+    sign: near a fold the branch is a graph $p(A)$ ($G_p \ne 0$), so $p$ is solved from
+    $G(p, A) = 0$ at fixed $A$ and $dp/dA = -G_A / G_p = 0$ is solved in $A$ by the Illinois
+    method. Returns (p, A) scaled, or None if a corrector fails or the sign change is lost."""
+
+    def slope_at(a, p_guess):
+        def fix_a(z):
+            val, jac, _, _ = evaluate(z)
+            return np.array([val[0], z[1] - a]), np.array([jac[0], [0.0, 1.0]])
+
+        z, ok, _ = _newton2(fix_a, [p_guess, a], tol, 20)
+        if not ok:
+            return None
+        _, jac, _, _ = evaluate(z)
+        return z[0], -jac[0, 1] / jac[0, 0]
+
+    ends = [slope_at(x0[1], x0[0]), slope_at(x1[1], x1[0])]
+    if ends[0] is None or ends[1] is None or np.sign(ends[0][1]) == np.sign(ends[1][1]):
+        return None
+    (a0, (p0, f0)), (a1, (p1, f1)) = (x0[1], ends[0]), (x1[1], ends[1])
+    # p is flat at the fold: A to 1e-9 (relative) gives p to the corrector tolerance
+    a_tol = 1e-9 * max(abs(a0), abs(a1), 1.0)
+    side, a_prev = 0, np.inf
+    for _ in range(max_iter):
+        a = (a0 * f1 - a1 * f0) / (f1 - f0)
+        r = slope_at(a, p0 + (p1 - p0) * (a - a0) / (a1 - a0))
+        if r is None:
+            return None
+        p, f = r
+        if abs(a - a_prev) < a_tol or abs(a1 - a0) < a_tol or f == 0.0:
+            return p, a
+        a_prev = a
+        if np.sign(f) == np.sign(f1):
+            a1, p1, f1 = a, p, f
+            if side == 1:
+                f0 *= 0.5
+            side = 1
+        else:
+            a0, p0, f0 = a, p, f
+            if side == -1:
+                f1 *= 0.5
+            side = -1
+    return p, a
+
+
 def continue_cycles(
     osc: BeltOscillator,
     name: str,
@@ -120,15 +166,23 @@ def continue_cycles(
     ms = _max_steps(max_time, dt)
     p0 = float(np.asarray(osc.parameter(name)))
     scale = abs(p0) if p0 != 0 else 1.0
-    if amplitude is None:
-        cycles = find_limit_cycles(
-            osc, (0.005, float(osc.V0)), dt=dt, max_time=max_time, solver=solver
+    search = (0.005, float(osc.V0))
+
+    def no_cycle_message(cycles):
+        # the search scans the whole sliding range: without a root there is no branch here
+        if cycles:
+            amps = ", ".join(f"{float(c.section_amplitude):.6g}" for c in cycles)
+            return f"sliding cycles at this value have section amplitudes {amps}; pass one"
+        return (
+            f"the return map has no fixed point with section amplitude in ({search[0]:g}, "
+            f"V0 = {search[1]:g}): no sliding cycle exists at this value (orbits decay to "
+            f"steady sliding or grow until they reach w = 0); start where one exists"
         )
+
+    if amplitude is None:
+        cycles = find_limit_cycles(osc, search, dt=dt, max_time=max_time, solver=solver)
         if not cycles:
-            raise ValueError(
-                f"continue_cycles: no sliding cycle found at {name} = {p0:g} with section "
-                f"amplitude in (0.005, V0); pass `amplitude`"
-            )
+            raise ValueError(f"continue_cycles: at {name} = {p0:g} {no_cycle_message([])}")
         amplitude = float(cycles[0].section_amplitude)
     dtype = _dtype(osc)
     dt_a, ms_a = _traced(osc, dt, ms)
@@ -155,7 +209,11 @@ def continue_cycles(
 
     x, ok, _ = _newton2(fix_p, [p0 / scale, float(amplitude)], tol, 30)
     if not ok or x[1] <= 0:
-        raise ValueError(f"continue_cycles: Newton failed for the start cycle at {name} = {p0:g}")
+        cycles = find_limit_cycles(osc, search, dt=dt, max_time=max_time, solver=solver)
+        raise ValueError(
+            f"continue_cycles: Newton from amplitude = {float(amplitude):g} did not converge "
+            f"to a sliding cycle at {name} = {p0:g}; {no_cycle_message(cycles)}"
+        )
 
     pts = []
 
@@ -185,6 +243,7 @@ def continue_cycles(
     grazing = np.nan
     grazing_A = np.nan
     folds = []
+    fold_amplitudes = []
     reason = "max_points"
     h = float(ds)
     lo, hi = parameter_range if parameter_range is not None else (-np.inf, np.inf)
@@ -230,7 +289,11 @@ def continue_cycles(
             a3 = np.array([q["A"] for q in pts[-3:]])
             c = np.polyfit(a3 - a3[1], p3, 2)
             af = -c[1] / (2 * c[0]) if c[0] != 0 else 0.0
-            folds.append(float(np.polyval(c, af)))
+            fold = _refine_fold(evaluate, x, y, tol)
+            if fold is None:  # keep the parabola through the last three points
+                fold = (float(np.polyval(c, af)) / scale, float(af + a3[1]))
+            folds.append(float(fold[0] * scale))
+            fold_amplitudes.append(float(fold[1]))
         # grazing
         if pts[-2]["g"] < 0 <= pts[-1]["g"] or pts[-2]["g"] > 0 >= pts[-1]["g"]:
             f0, f1 = pts[-2]["g"], pts[-1]["g"]
@@ -293,6 +356,7 @@ def continue_cycles(
         grazing=jnp.asarray(grazing, dtype),
         grazing_amplitude=jnp.asarray(grazing_A, dtype),
         stop_reason=reason,
+        fold_amplitudes=tuple(fold_amplitudes),
     )
 
 
@@ -317,6 +381,7 @@ def _join(backward: CycleBranch, forward: CycleBranch) -> CycleBranch:
         touches_stick=cat(backward.touches_stick, forward.touches_stick),
         hopf=first(forward.hopf, backward.hopf),
         folds=backward.folds + forward.folds,
+        fold_amplitudes=backward.fold_amplitudes + forward.fold_amplitudes,
         grazing=first(forward.grazing, backward.grazing),
         grazing_amplitude=first(forward.grazing_amplitude, backward.grazing_amplitude),
         stop_reason=f"{backward.stop_reason}/{forward.stop_reason}",

@@ -182,7 +182,9 @@ class CycleBranch(ResultModule):
       `stable`, `touches_stick`: as in [`jaxfric.LimitCycle`][].
     - `hopf`: parameter value where the branch ends at $A \to 0$ (the Hopf point; NaN if the
       branch did not reach it).
-    - `folds`: parameter values of folds (sign changes of $dp/ds$), a tuple.
+    - `folds`: parameter values of folds (sign changes of $dp/ds$, each located where
+      $dp/dA = 0$ to the corrector tolerance), a tuple.
+    - `fold_amplitudes`: the section amplitudes at the folds, a tuple like `folds`.
     - `grazing`: parameter value where the cycle's maximum velocity reaches $V_0$ ($w = 0$:
       the cycle touches the stick line, the paper's cond. 3 / B2); NaN if not reached.
     - `grazing_amplitude`: the section amplitude there.
@@ -204,6 +206,7 @@ class CycleBranch(ResultModule):
     grazing: Array
     grazing_amplitude: Array
     stop_reason: str = eqx.field(static=True)
+    fold_amplitudes: tuple = ()
 
 
 class StickSlipBranch(ResultModule):
@@ -276,6 +279,7 @@ class NumericalBifurcationDiagram(ResultModule):
                     "touches_stick": [bool(s) for s in np.asarray(b.touches_stick)],
                     "hopf": lst([b.hopf])[0],
                     "folds": [float(f) for f in b.folds],
+                    "fold_amplitudes": [float(a) for a in b.fold_amplitudes],
                     "grazing": lst([b.grazing])[0],
                     "stop_reason": b.stop_reason,
                 }
