@@ -8,6 +8,7 @@ cycle, both well inside the sliding range (amplitudes 0.1-0.4 < V0)."""
 
 import math
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -144,6 +145,21 @@ def test_continuation_through_the_fold(fold_reference):
         assert abs(G(A[i], p[i])) < 1e-10, i
     for i in (k - 1, k):
         assert mult[i] == pytest.approx(multiplier(A[i], p[i]), abs=1e-7)
+
+
+@pytest.mark.slow
+def test_continuation_through_the_fold_in_float32(fold_reference):
+    # the corrector tolerance has a floor at the dtype's resolution: with the float64 default
+    # 1e-11 a float32 start or corrector Newton never meets it
+    _, D_f, A_f = fold_reference
+    f32 = jnp.float32
+    law = jf.Stribeck(mu_c=f32(0.25), mu_s=f32(0.4), v_s=f32(0.4), delta=f32(2.0), viscous=f32(0))
+    osc = jf.BeltOscillator(D=f32(0.0905), V0=f32(V0), law=law)
+    br = jf.continue_cycles(osc, "D", direction=1, parameter_range=(0.089, 0.092))
+    assert br.parameter.dtype == jnp.float32
+    assert br.stop_reason == "range" and len(br.folds) == 1
+    assert abs(br.folds[0] - D_f) < 2e-7
+    assert abs(br.fold_amplitudes[0] - A_f) < 2e-5
 
 
 # ------------------------------------------------------------------- start without a cycle

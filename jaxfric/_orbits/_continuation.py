@@ -155,7 +155,9 @@ def continue_cycles(
     - `ds`, `ds_min`, `ds_max`: arclength step (in the scaled variables $(p/|p_0|, A)$) and its
       bounds. A step is halved when the corrector fails and grown by 1.5 after easy steps.
     - `max_points`, `amplitude_min`, `stop_at_grazing`: stopping rules.
-    - `dt`, `max_time`, `solver`: return-map options; `tol`: corrector tolerance.
+    - `dt`, `max_time`, `solver`: return-map options; `tol`: corrector tolerance (relative
+      Newton step), at least 64 machine epsilons of the oscillator's dtype (a float32
+      return map cannot resolve 1e-11).
 
     **Returns:** a [`jaxfric.CycleBranch`][].
     """
@@ -185,6 +187,7 @@ def continue_cycles(
             raise ValueError(f"continue_cycles: at {name} = {p0:g} {no_cycle_message([])}")
         amplitude = float(cycles[0].section_amplitude)
     dtype = _dtype(osc)
+    tol = max(float(tol), 64 * float(jnp.finfo(dtype).eps))
     dt_a, ms_a = _traced(osc, dt, ms)
 
     posc = plain(osc)
