@@ -94,13 +94,14 @@ def test_return_map_cubic_vs_scipy():
 
 
 def test_return_map_converges_with_step():
-    """Order-8 method: halving dt shrinks the error by ~2^8 (until round-off)."""
+    """Order-8 method: each halving of dt shrinks the error by 2^8 (above round-off: the
+    errors here run from 1e-8 down to 1e-13, the scipy reference is good to ~1e-14)."""
     osc = _paper(0.04)
     ref, _ = _scipy_return(osc, AS[2])
-    errs = [
-        abs(float(jf.return_map(osc, jnp.asarray(AS), dt=dt).image[2]) - ref) for dt in (0.4, 0.2)
-    ]
-    assert errs[1] < errs[0] / 50
+    dts = (0.8, 0.4, 0.2)
+    errs = [abs(float(jf.return_map(osc, jnp.asarray(AS), dt=dt).image[2]) - ref) for dt in dts]
+    local = np.diff(np.log(errs)) / np.diff(np.log(dts))
+    assert np.all((local > 7.5) & (local < 9.5)), (errs, local)
 
 
 def test_return_map_vectorised_equals_looped():
