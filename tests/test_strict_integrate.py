@@ -6,6 +6,8 @@ consistency checks of `ButcherTableau` (bad tableaus rejected naming the field).
 import math
 import re
 
+import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -195,6 +197,10 @@ def test_consistent_custom_tableaus_accepted_as_lists():
     )
     assert tab == KUTTA3
     hash(tab)  # static: usable as a jit static argument
+    # a pytree without leaves: tree operations (equinox's filter_jit) pass it through whole
+    assert jax.tree.leaves(tab) == []
+    dyn, static = eqx.partition((tab, jnp.ones(2)), eqx.is_array)
+    assert eqx.combine(dyn, static)[0] == tab
 
 
 def test_simulate_rejects_a_non_tableau_solver():

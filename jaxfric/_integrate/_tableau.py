@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import diffrax
+import jax
 import numpy as np
 
 from .._deprecated import warn_deprecated
@@ -107,6 +108,12 @@ class ButcherTableau(_TableauFields):
         """Whether the last stage is the solution (first same as last): its derivative is
         reused as the first stage of the next step."""
         return self.c[-1] == 1.0 and tuple(self.a[-1]) == tuple(self.b[:-1]) and self.b[-1] == 0.0
+
+
+# A tableau is static structure, a pytree without leaves: tree operations (equinox's
+# partition/combine under `filter_jit`) pass it through whole instead of rebuilding it from
+# placeholder leaves, which the construction checks would reject.
+jax.tree_util.register_pytree_node(ButcherTableau, lambda tab: ((), tab), lambda tab, _: tab)
 
 
 RK4 = ButcherTableau(
