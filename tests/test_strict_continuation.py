@@ -178,6 +178,8 @@ def test_start_without_a_sliding_cycle_fails_saying_so():
     assert np.all(growth > 0.01 * grid), growth
     # beyond the grid the orbits reach w = 0 within one turn
     assert return_map(mu, D, V0_, 0.62) is None
+    # the averaged equation agrees: its only root is the invalid one at the stick line A = V0
+    assert not any(bool(c.valid) for c in jf.averaging(osc).cycles)
     with pytest.raises(ValueError, match="at D = 0.055 the return map has no fixed point"):
         jf.continue_cycles(osc, "D")
     # from a guess inside the sliding range the start Newton cannot converge
