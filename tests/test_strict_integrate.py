@@ -172,8 +172,10 @@ def test_inconsistent_tableau_rejected_naming_the_field(field, kwargs):
 
 def test_tableau_order_and_name_checked():
     ok = dict(c=(0.0, 1.0), a=((), (1.0,)), b=(0.5, 0.5))
-    with pytest.raises(ValueError, match="ButcherTableau order"):
-        jf.ButcherTableau(name="bad", order=0, **ok)
+    for order in (0, 2.5, "2", True):
+        with pytest.raises(ValueError, match="ButcherTableau order"):
+            jf.ButcherTableau(name="bad", order=order, **ok)
+    assert jf.ButcherTableau(name="heun2", order=2.0, **ok) == HEUN2  # an integral float
     with pytest.raises(ValueError, match="ButcherTableau name"):
         jf.ButcherTableau(name=2, order=2, **ok)
     # _replace goes through the same checks

@@ -60,7 +60,10 @@ class ButcherTableau(_TableauFields):
     def __new__(cls, name: str, order: int, c, a, b):
         if not isinstance(name, str):
             raise ValueError(f"ButcherTableau name must be a str, got {name!r}")
-        if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 1:
+        integral = (
+            isinstance(order, (int, np.integer, float, np.floating)) and float(order).is_integer()
+        )
+        if isinstance(order, bool) or not integral or order < 1:
             raise ValueError(f"ButcherTableau order must be an integer >= 1, got {order!r}")
         c = _as_floats("c", c)
         b = _as_floats("b", b)
