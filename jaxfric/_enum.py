@@ -20,6 +20,8 @@ import numpy as np
 import optimistix as optx
 from equinox._enum import EnumerationItem
 
+from ._deprecated import warn_default_change
+
 
 __all__ = [
     "BASIN_LABELS",
@@ -29,7 +31,9 @@ __all__ = [
     "QUADRANT",
     "RESULTS",
     "EnumerationItem",
+    "check_throw",
     "is_item",
+    "report_failures",
 ]
 
 
@@ -292,3 +296,66 @@ class MODE(eqx.Enumeration, metaclass=_Meta):  # pyright: ignore
 
 
 _entries_doc(MODE)
+
+
+# ----------------------------------------------------------------------------- throw=
+def check_throw(throw) -> None:
+    """Raise unless `throw` is `None`, `True` or `False`."""
+    if throw is not None and not isinstance(throw, bool | np.bool_):
+        raise TypeError(f"throw must be True, False or None, got {throw!r}")
+
+
+def report_failures(
+    function: str,
+    result: EnumerationItem,
+    throw: bool | None,
+    value: Any,
+    *,
+    ok: tuple[str, ...] = ("successful",),
+    what: str = "lane(s)",
+    field: str = ".result",
+    default_changes: bool = False,
+    stacklevel: int = 3,
+) -> Any:
+    """The one `throw=` semantics of the library's solvers (as `jaxfric.simulate`).
+
+    `result` is the (batched) item of `value`; items named in `ok` are outcomes, the others
+    failures. `throw=True`: raise a `RuntimeError` with the first failure's name and message
+    (under tracing: `value` wrapped with `equinox.error_if`). `throw=None`: warn when some
+    element failed (a `FutureWarning` if the default becomes `True` in 0.3, else a
+    `RuntimeWarning`); `throw=False`: silent. The codes stay in `field` either way.
+    """
+    check_throw(throw)
+    if throw is False:
+        return value
+    enum = result._enumeration
+    ok_idx = np.asarray([enum.names().index(n) for n in ok])
+    if isinstance(result._value, jax.core.Tracer):
+        if throw:
+            failed = ~jnp.any(result._value[..., None] == ok_idx, axis=-1)
+            value = eqx.error_if(value, jnp.any(failed), f"{function}: some {what} failed")
+        return value
+    idx = np.asarray(result._value).ravel()
+    bad = idx[~np.isin(idx, ok_idx)]
+    if not bad.size:
+        return value
+    first = enum.names()[int(bad[0])]
+    text = (
+        f"{function}: {bad.size} {what} failed (see {field}); first: {first}: "
+        f"{enum._index_to_message[int(bad[0])]}"
+    )
+    if throw:
+        raise RuntimeError(text)
+    if default_changes:
+        warn_default_change(
+            f"{text}; {function} will raise by default, as diffrax: pass throw=False for "
+            "batches that may fail",
+            stacklevel=stacklevel + 1,
+        )
+    else:
+        warnings.warn(
+            f"{text}; pass throw=False to silence this warning or throw=True to raise",
+            RuntimeWarning,
+            stacklevel=stacklevel,
+        )
+    return value

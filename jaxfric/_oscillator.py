@@ -177,7 +177,8 @@ class BeltOscillator(eqx.Module):
             )
         check_positive(self.D, "D (damping ratio)", allow_zero=True)
         check_positive(self.V0, "V0 (dimensionless belt speed)")
-        if is_concrete(self.V0) and np.ndim(self.V0) == 0:
+        # the sampled check needs one law (a batched law would broadcast against the samples)
+        if is_concrete(self.V0) and np.ndim(self.V0) == 0 and not batched_fields(self.law):
             self.law.check_nonnegative(self.V0, name="law (on w in [0, V0])")
 
     # ------------------------------------------------------------------ construction
@@ -376,6 +377,78 @@ class BeltOscillator(eqx.Module):
             return f"{float(np.asarray(x)):.6g}" if is_concrete(x) and np.ndim(x) == 0 else "..."
 
         return f"BeltOscillator(D={f(self.D)}, V0={f(self.V0)}, law={self.law!r})"
+
+
+def _is_curve(x) -> bool:
+    return isinstance(x, Tabulated)
+
+
+def batch_shape(osc: BeltOscillator) -> tuple[int, ...]:
+    """The broadcast shape of the oscillator's parameter fields (`()` for a single oscillator).
+
+    `D`, `V0` and the law's scalar fields count; a [`jaxfric.Tabulated`][] law's `w` and `mu`
+    are one curve, never a batch.
+    """
+    shapes = []
+    for leaf in jax.tree.leaves(osc, is_leaf=_is_curve):
+        if not _is_curve(leaf):
+            shapes.append(np.shape(leaf))
+    try:
+        return tuple(np.broadcast_shapes(*shapes))
+    except ValueError:
+        raise ValueError(
+            "the oscillator's parameter fields (D, V0 and the law's fields) must broadcast to "
+            f"one batch shape, got shapes {sorted(set(shapes))}"
+        ) from None
+
+
+def batched_fields(obj: BeltOscillator | AbstractFrictionLaw) -> dict[str, tuple[int, ...]]:
+    """`{name: shape}` of the parameter fields that are arrays: `D`, `V0`, `law.<field>` of an
+    oscillator, or `<field>` of a friction law (a tabulated curve is never a batch); empty for
+    a single parameter set."""
+    if isinstance(obj, AbstractFrictionLaw):
+        if _is_curve(obj):
+            return {}
+        values = {name: getattr(obj, name) for name in obj.parameter_names}
+    else:
+        values = {"D": obj.D, "V0": obj.V0}
+        values.update({f"law.{k}": v for k, v in batched_fields(obj.law).items()})
+    return {k: tuple(np.shape(v)) for k, v in values.items() if np.ndim(v) != 0}
+
+
+def lanes_of(osc: BeltOscillator, shape: tuple[int, ...]) -> BeltOscillator:
+    """`osc` with every parameter leaf broadcast to `shape` and flattened to `(prod(shape),)`:
+    one parameter set per lane of the integrator core (a tabulated curve is shared by all
+    lanes; physical scales are dropped). Built leaf by leaf (no constructor checks)."""
+    n = int(np.prod(shape, dtype=int))
+    if osc.scales is not None:
+        osc = eqx.tree_at(lambda o: o.scales, osc, None)
+    return jax.tree.map(
+        lambda x: x if _is_curve(x) else jnp.reshape(jnp.broadcast_to(x, shape), (n,)),
+        osc,
+        is_leaf=_is_curve,
+    )
+
+
+def require_single(
+    osc: BeltOscillator | AbstractFrictionLaw,
+    function: str,
+    *,
+    name: str = "osc",
+    hint: str = "loop over the parameter sets (or use jax.vmap over the oscillator)",
+) -> None:
+    """Raise a `ValueError` naming the batched parameter fields, for a function that takes one
+    parameter set only (the one check of every such public function; other types pass, for the
+    function's own type check)."""
+    if not isinstance(osc, BeltOscillator | AbstractFrictionLaw):
+        return
+    fields = batched_fields(osc)
+    if fields:
+        what = "friction law" if isinstance(osc, AbstractFrictionLaw) else "oscillator"
+        listed = ", ".join(f"{k} (shape {v})" for k, v in fields.items())
+        raise ValueError(
+            f"{function}: {name} must be a single {what}, got batched parameter(s) {listed}; {hint}"
+        )
 
 
 def check_state(y0: ArrayLike, name: str = "y0") -> None:

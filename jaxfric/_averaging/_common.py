@@ -20,7 +20,12 @@ import numpy as np
 
 from .._checks import is_concrete
 from .._friction import _float_array, Cubic, ExponentialDecay, RationalDecay, Tabulated
-from .._oscillator import BeltOscillator
+from .._oscillator import (
+    _is_curve as _is_curve,
+    batch_shape as batch_shape,
+    BeltOscillator,
+    require_single as require_single,
+)
 
 
 METHODS = ("quadrature", "sliding", "closed", "series")
@@ -83,25 +88,6 @@ def dtype_of(osc):
 # `_BUDGET // cost` points, rounded down to a power of two.
 _BUDGET = 1 << 20
 _MAX_CHUNK = 1 << 14
-
-
-def _is_curve(x):
-    return isinstance(x, Tabulated)
-
-
-def batch_shape(osc: BeltOscillator) -> tuple[int, ...]:
-    """The broadcast shape of the oscillator's parameter fields (`()` for a single oscillator)."""
-    shapes = []
-    for leaf in jax.tree.leaves(osc, is_leaf=_is_curve):
-        if not _is_curve(leaf):
-            shapes.append(np.shape(leaf))
-    try:
-        return tuple(np.broadcast_shapes(*shapes))
-    except ValueError:
-        raise ValueError(
-            "the oscillator's parameter fields (D, V0 and the law's fields) must broadcast to "
-            f"one batch shape, got shapes {sorted(set(shapes))}"
-        ) from None
 
 
 def flatten(osc: BeltOscillator, shape: tuple[int, ...]) -> BeltOscillator:

@@ -17,13 +17,13 @@ from .._oscillator import BeltOscillator
 from .._report import ResultModule
 from ._amplitude import _rate_scalar
 from ._common import (
-    batch_shape,
     check_method,
     check_name,
     check_osc,
     dtype_of,
     parameter_names,
     replace,
+    require_single,
 )
 from ._cycles import averaging
 from ._hopf import extended_damping as _K1, hopf_border
@@ -138,11 +138,7 @@ def sensitivities(
     check_osc(osc)
     check_name(osc, border)
     check_method(method, osc, None)
-    if batch_shape(osc) != ():
-        raise ValueError(
-            f"sensitivities: osc must be a single oscillator, got a batch of shape "
-            f"{batch_shape(osc)}; call it once per oscillator"
-        )
+    require_single(osc, "sensitivities", hint="call it once per oscillator")
     names = (*parameter_names(osc), "friction_slope")
     p_star = hopf_border(osc, border)
     if amplitude is None:

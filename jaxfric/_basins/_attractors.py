@@ -50,7 +50,7 @@ from .._integrate import (
 )
 from .._orbits import find_limit_cycles, LimitCycle, StickSlipCycle
 from .._orbits._search import polish_multisection, sign_changes
-from .._oscillator import BeltOscillator
+from .._oscillator import BeltOscillator, require_single
 from .._report import ResultModule
 from ._classify import label_states, MAX_CYCLES, Tables
 from ._codes import _CONTINUE, SLIDING_CYCLE, STEADY_SLIDING, STICK_SLIP
@@ -372,6 +372,7 @@ def find_attractors(
 
     **Returns:** an [`jaxfric.Attractors`][].
     """
+    require_single(osc, "find_attractors", hint="loop over the parameter sets")
     if cycle_search not in ("orbits", "scan"):
         raise ValueError(f"cycle_search must be 'orbits' or 'scan', got {cycle_search!r}")
     if method not in ("fast", "brute"):

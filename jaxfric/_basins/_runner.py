@@ -40,6 +40,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from .._deprecated import renamed_kwargs, warn_deprecated
 from .._integrate import _plain_osc, DEFAULT_CHUNK_SIZE, resolve_devices
+from .._oscillator import require_single
 from .._report import ResultModule
 from . import _checkpoint
 from ._attractors import Attractors, find_attractors
@@ -136,6 +137,7 @@ def basin_grid(osc, shape=(256, 256), *, x_range=None, v_range=None):
 
     **Returns:** `(xg, vg)`, 1-D numpy arrays of lengths `shape`.
     """
+    require_single(osc, "basin_grid", hint="loop over the parameter sets")
     nx, nv = (int(shape[0]), int(shape[1]))
     if nx < 1 or nv < 1:
         raise ValueError(f"shape must be two positive integers, got {shape}")
@@ -519,6 +521,7 @@ def basins(
         bm.fractions[jf.STICK_SLIP], bm.min_disturbance_exact
         ```
     """
+    require_single(osc, "basins", hint="loop over the parameter sets")
     if method not in ("fast", "brute"):
         raise ValueError(f"method must be 'fast' or 'brute', got {method!r}")
     chunk_size = DEFAULT_CHUNK_SIZE if chunk_size is None else chunk_size
@@ -529,12 +532,6 @@ def basins(
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size}")
     if lanes is not None and int(lanes) < 1:
         raise ValueError(f"lanes must be a positive integer, got {lanes}")
-    for name in ("D", "V0"):
-        if np.ndim(getattr(osc, name)) != 0:
-            raise ValueError(
-                f"basins needs a scalar oscillator; osc.{name} has shape "
-                f"{np.shape(getattr(osc, name))}"
-            )
     t_start = time.perf_counter()
     spec = _Spec(osc, grid_or_samples, coordinates)
     if attractors is None:

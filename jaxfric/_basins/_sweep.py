@@ -7,6 +7,7 @@ import os
 import numpy as np
 
 from .._averaging import averaging, hopf_border
+from .._oscillator import require_single
 from .._report import ResultModule
 from ._codes import DIVERGED, SLIDING_CYCLE, STEADY_SLIDING, STICK_SLIP, UNRESOLVED
 from ._runner import basins
@@ -82,6 +83,11 @@ def basin_sweep(osc, name: str, values, grid_or_samples, **basins_kwargs) -> Bas
 
     **Returns:** a [`jaxfric.BasinSweep`][].
     """
+    require_single(
+        osc,
+        "basin_sweep",
+        hint="vary one parameter with name= and values=, and loop over the others",
+    )
     osc.parameter(name)  # validates the name
     values = np.atleast_1d(np.asarray(values, float))
     if values.ndim != 1 or values.size < 1:

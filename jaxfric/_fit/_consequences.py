@@ -12,7 +12,7 @@ from jaxtyping import Array, ArrayLike
 
 from .._averaging import averaging, hopf_border
 from .._friction import AbstractFrictionLaw
-from .._oscillator import BeltOscillator
+from .._oscillator import BeltOscillator, require_single
 from .._report import ResultModule
 from ._curve import FitResult
 from ._reparam import law_with
@@ -218,6 +218,7 @@ def stability_consequences(
     """
     if np.ndim(fit.values) != 1:
         raise ValueError("stability_consequences: pass one (unbatched) FitResult")
+    require_single(osc, "stability_consequences", hint="call it once per oscillator")
     phys = (m, c, d, N, v0)
     if osc is None:
         if any(x is None for x in phys):

@@ -21,6 +21,7 @@ import optimistix as optx
 from jaxtyping import Array, ArrayLike
 
 from .._friction import AbstractFrictionLaw, Tabulated
+from .._oscillator import require_single
 from .._report import ResultModule
 from ._initial_guess import resolve_start
 from ._reparam import DEFAULT_BOUNDS, law_with, reparameterisation, to_natural
@@ -405,6 +406,13 @@ def fit_friction(
         fit.law, fit.stderr, fit.ci95
         ```
     """
+    require_single(
+        law,
+        "fit_friction",
+        name="law",
+        hint="it is the starting point of one fit; pass several data sets as mu of shape "
+        "(..., len(w)) for one fit each, or loop over the starting laws",
+    )
     _check_data(w, mu, weights)
     law0 = resolve_start(
         law, np.asarray(w, dtype=float), np.asarray(mu, dtype=float).reshape(-1, np.shape(w)[0])[0]

@@ -14,7 +14,7 @@ import optimistix as optx
 from jaxtyping import Array, ArrayLike
 
 from .._integrate import SaveAt, simulate
-from .._oscillator import BeltOscillator, check_state
+from .._oscillator import BeltOscillator, check_state, require_single
 from .._report import ResultModule
 from ._reparam import DEFAULT_BOUNDS, reparameterisation, to_natural
 from ._report import to_data, values_repr
@@ -273,6 +273,12 @@ def fit_trajectory(
 
     **Returns:** a [`jaxfric.TrajectoryFit`][].
     """
+    require_single(
+        osc0,
+        "fit_trajectory",
+        name="osc0",
+        hint="loop over the parameter sets (one fit per parameter set)",
+    )
     ts = np.asarray(ts, dtype=float)
     xi = np.asarray(xi, dtype=float)
     if ts.ndim != 1 or xi.shape != ts.shape:

@@ -17,9 +17,16 @@ from jax.sharding import Mesh, PartitionSpec as P
 from jaxtyping import Array, ArrayLike
 
 from .._checks import is_concrete
-from .._deprecated import warn_default_change, warn_deprecated
-from .._enum import EnumerationItem, RESULTS as _RESULTS
-from .._oscillator import BeltOscillator, check_state
+from .._deprecated import warn_deprecated
+from .._enum import EnumerationItem, report_failures, RESULTS as _RESULTS
+from .._oscillator import (
+    _is_curve,
+    batch_shape as _osc_batch,
+    batched_fields,
+    BeltOscillator,
+    check_state,
+    lanes_of,
+)
 from .._report import ResultModule
 from ._base import AbstractSwitch
 from ._exact import ExactSwitch
@@ -382,10 +389,14 @@ def _solve_chunk(osc, xi0, v0, t0, t1, dt, ts, eps, config: _Config, devices: tu
     if len(devices) == 1:
         return _solve_lanes(osc, xi0, v0, t0, t1, dt, ts, eps, config)
     mesh = Mesh(np.array(devices), ("lanes",))
+    # a batched oscillator (parameter leaves of the lane shape) is sharded with the lanes
+    o_spec = jax.tree.map(
+        lambda x: P() if _is_curve(x) or jnp.ndim(x) == 0 else P("lanes"), osc, is_leaf=_is_curve
+    )
     f = jax.shard_map(
         lambda o, x, v, a, b, c, d, e: _solve_lanes(o, x, v, a, b, c, d, e, config),
         mesh=mesh,
-        in_specs=(P(), P("lanes"), P("lanes"), P(), P(), P(), P(), P()),
+        in_specs=(o_spec, P("lanes"), P("lanes"), P(), P(), P(), P(), P()),
         out_specs=P("lanes"),
         check_vma=False,
     )
@@ -532,6 +543,19 @@ def simulate(
     osc = _cast_osc(osc, dtype)
     y0 = jnp.asarray(y0, dtype)
     batch_shape = y0.shape[:-1]
+    per_lane = _osc_batch(osc) != ()
+    if per_lane:
+        # batched parameters: one parameter set per trajectory, broadcast with y0's batch
+        try:
+            batch_shape = tuple(np.broadcast_shapes(_osc_batch(osc), batch_shape))
+        except ValueError:
+            listed = ", ".join(f"{k} (shape {v})" for k, v in batched_fields(osc).items())
+            raise ValueError(
+                f"simulate: the batched parameter(s) {listed} give one parameter set per "
+                f"trajectory and must broadcast with the batch shape {y0.shape[:-1]} of y0; "
+                f"pass y0 of shape {_osc_batch(osc) + (2,)}, or loop over the parameter sets"
+            ) from None
+        y0 = jnp.broadcast_to(y0, (*batch_shape, 2))
     flat = y0.reshape(-1, 2)
     n = flat.shape[0]
 
@@ -580,14 +604,25 @@ def simulate(
     epsa = jnp.asarray(eps, dtype)
 
     posc = _plain_osc(osc, dtype)  # one compilation with or without scales
+    if per_lane:
+        posc = lanes_of(posc, batch_shape)  # parameter leaves of shape (n,), sliced per chunk
+
+    def lanes(x, start, m):
+        part = x[start : start + chunk]
+        if m < chunk:
+            part = jnp.concatenate([part, jnp.broadcast_to(x[:1], (chunk - m, *x.shape[1:]))])
+        return part
+
     outs = []
     for start in range(0, n, chunk):
-        part = flat[start : start + chunk]
-        m = part.shape[0]
-        if m < chunk:
-            pad = jnp.broadcast_to(flat[:1], (chunk - m, 2))
-            part = jnp.concatenate([part, pad], axis=0)
-        o = _solve_chunk(posc, part[:, 0], part[:, 1], t0a, t1a, dta, ts, epsa, config, devices)
+        m = min(chunk, n - start)
+        part = lanes(flat, start, m)
+        o_osc = posc
+        if per_lane:
+            o_osc = jax.tree.map(
+                lambda x: x if _is_curve(x) else lanes(x, start, m), posc, is_leaf=_is_curve
+            )
+        o = _solve_chunk(o_osc, part[:, 0], part[:, 1], t0a, t1a, dta, ts, epsa, config, devices)
         if m < chunk:
             o = jax.tree.map(lambda x: x[:m], o)
         outs.append(o)
@@ -616,25 +651,12 @@ def simulate(
         t0=t0a,
         t1=t1a,
     )
-    if throw is None and is_concrete(out["result"]):
-        n_bad = int(np.sum(np.asarray(out["result"]) != RESULTS.success))
-        if n_bad:
-            warn_default_change(
-                f"simulate: {n_bad} trajectory(ies) failed (see Solution.result); simulate will "
-                "raise by default, as diffrax: pass throw=False for batches that may fail"
-            )
-    if throw:
-        res = out["result"]
-        if is_concrete(res):
-            bad = np.asarray(res).ravel()
-            bad = bad[bad != RESULTS.success]
-            if bad.size:
-                raise RuntimeError(
-                    f"simulate: {bad.size} trajectory(ies) failed; first: "
-                    f"{_RESULTS.name_of(int(bad[0]))}: {_RESULTS.message_of(int(bad[0]))}"
-                )
-        else:
-            sol = eqx.error_if(
-                sol, jnp.any(res != RESULTS.success), "simulate: a trajectory failed"
-            )
-    return sol
+    return report_failures(
+        "simulate",
+        sol.result,
+        throw,
+        sol,
+        what="trajectory(ies)",
+        field="Solution.result",
+        default_changes=True,
+    )

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._checks import check_positive
-from .._oscillator import BeltOscillator
+from .._oscillator import BeltOscillator, require_single
 from ._cycles import find_limit_cycles
 from ._results import CycleBranch
 from ._return_map import _return_map_impl
@@ -113,6 +113,7 @@ def continue_cycles(
 
     **Returns:** a [`jaxfric.CycleBranch`][].
     """
+    require_single(osc, "continue_cycles", hint="loop over the parameter sets")
     if direction not in (1, -1):
         raise ValueError(f"direction must be +1 or -1, got {direction}")
     check_positive(ds, "ds")

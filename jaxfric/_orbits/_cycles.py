@@ -14,13 +14,14 @@ from jaxtyping import ArrayLike
 
 from .._checks import check_positive, check_range
 from .._deprecated import renamed_kwargs
-from .._enum import RESULTS
-from .._oscillator import BeltOscillator
+from .._enum import report_failures, RESULTS
+from .._oscillator import batch_shape, BeltOscillator, lanes_of, require_single
 from ._results import LimitCycle, ReturnMap
 from ._return_map import _return_map_impl, return_map
 from ._search import polish_newton, sign_changes
 from ._section import (
     default_dt as _default_dt,
+    lane_broadcast,
     max_steps_for as _max_steps,
     osc_dtype as _dtype,
     plain,
@@ -90,26 +91,35 @@ def limit_cycle(
     rtol: float = 1e-13,
     atol: float = 1e-14,
     max_newton: int = 40,
+    throw: bool | None = None,
 ) -> LimitCycle:
     r"""Refine a sliding limit cycle from a guess of its section amplitude, by Newton's method
     on $P(A) - A = 0$ (`optimistix.Newton`; the Jacobian by forward-mode autodiff).
 
-    **Arguments:** `osc`; `amplitude` (a guess, scalar or 1-D array: one cycle per entry); the
-    return-map options of [`jaxfric.return_map`][]; Newton tolerances `rtol`, `atol` on the
-    amplitude step and `max_newton` iterations.
+    **Arguments:**
 
-    **Returns:** a [`jaxfric.LimitCycle`][] (fields with the shape of `amplitude`). Check
-    `result == jf.RESULTS.successful` and `residual`; a failed Newton iteration gives `result = no_return`.
+    - `osc`: the oscillator; batched parameter fields give one cycle per parameter set
+      (elementwise, the values of `jax.vmap` over them), broadcast with `amplitude`.
+    - `amplitude`: a guess of the section amplitude, any shape: one cycle per entry.
+    - `dt`, `max_time`, `solver`: the return-map options of [`jaxfric.return_map`][].
+    - `rtol`, `atol`, `max_newton`: Newton tolerances on the amplitude step and iterations.
+    - `throw`: as in [`jaxfric.simulate`][]: `True` raises a `RuntimeError` (with the outcome's
+      message) if some cycle failed, `False` never; default `None`: a `RuntimeWarning` then.
+
+    **Returns:** a [`jaxfric.LimitCycle`][] (fields with the broadcast shape of `amplitude` and
+    the oscillator's batch). Check `result == jf.RESULTS.successful` and `residual`; a failed
+    Newton iteration gives `result = no_return`.
     """
-    A0 = jnp.atleast_1d(jnp.asarray(amplitude, _dtype(osc)))
+    A0 = jnp.asarray(amplitude, _dtype(osc))
+    shape = lane_broadcast(osc, A0.shape, "limit_cycle", "amplitude")
+    lanes = lanes_of(osc, shape) if batch_shape(osc) else osc
+    A0 = jnp.broadcast_to(A0, shape).ravel()  # one Newton lane per cycle (and parameter set)
     dt = _default_dt(dt, solver)
     ms = _max_steps(max_time, dt)
-    A, ok = _newton_cycles(
-        plain(osc), A0.ravel(), *_traced(osc, dt, ms), solver, rtol, atol, max_newton
-    )
-    A = jnp.where(A > 0, A, A0.ravel())
-    rm = return_map(osc, A, dt=dt, max_time=max_time, solver=solver, derivative=True)
-    cyc = _cycle_from_map(osc, rm)
+    A, ok = _newton_cycles(plain(lanes), A0, *_traced(osc, dt, ms), solver, rtol, atol, max_newton)
+    A = jnp.where(A > 0, A, A0)
+    rm = return_map(lanes, A, dt=dt, max_time=max_time, solver=solver, derivative=True)
+    cyc = _cycle_from_map(lanes, rm)
     # Newton's termination is over all lanes together: judge each lane by its residual
     bad = (A <= 0) | (~ok & ~(cyc.residual <= 1e3 * (rtol * A + atol)))
     cyc = eqx.tree_at(
@@ -123,9 +133,10 @@ def limit_cycle(
             )
         ),
     )
-    if jnp.ndim(amplitude) == 0:
-        cyc = jax.tree.map(lambda x: x[0], cyc)
-    return cyc
+    cyc = jax.tree.map(lambda x: x.reshape(shape + x.shape[1:]), cyc)
+    return report_failures(
+        "limit_cycle", cyc.result, throw, cyc, what="cycle(s)", field="LimitCycle.result"
+    )
 
 
 @renamed_kwargs(amplitudes="amplitude_range")
@@ -169,6 +180,11 @@ def find_limit_cycles(
         cyc.multiplier > 1   # unstable: the subcritical Hopf bifurcation
         ```
     """
+    require_single(
+        osc,
+        "find_limit_cycles",
+        hint="loop over the parameter sets (or use jaxfric.limit_cycle, which is elementwise)",
+    )
     lo, hi = amplitude_range
     check_positive(lo, "amplitude_range[0]")
     check_range(hi, "amplitude_range[1]", lo=float(lo))

@@ -7,7 +7,7 @@ import numpy as np
 
 from .._averaging import averaged_bifurcation_diagram
 from .._deprecated import renamed_kwargs
-from .._oscillator import BeltOscillator
+from .._oscillator import BeltOscillator, require_single
 from ._continuation import _join, continue_cycles
 from ._cycles import find_limit_cycles
 from ._results import NumericalBifurcationDiagram
@@ -60,6 +60,11 @@ def numerical_bifurcation_diagram(
 
     **Returns:** a [`jaxfric.NumericalBifurcationDiagram`][].
     """
+    require_single(
+        osc,
+        "numerical_bifurcation_diagram",
+        hint="vary one parameter with name= and parameter_range=, and loop over the others",
+    )
     lo, hi = (float(parameter_range[0]), float(parameter_range[1]))
     if not hi > lo:
         raise ValueError(f"parameter_range must be (lo, hi) with lo < hi, got {parameter_range}")

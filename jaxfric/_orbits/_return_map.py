@@ -19,6 +19,7 @@ from ._results import ORBIT_CODES, ReturnMap
 from ._section import (
     default_dt,
     ForwardSlidingSwitch,
+    lane_broadcast,
     lane_shape,
     locate_in_step,
     max_steps_for,
@@ -148,6 +149,7 @@ def return_map(
     A = jnp.asarray(amplitudes)
     if not jnp.issubdtype(A.dtype, jnp.floating):
         A = A.astype(osc_dtype(osc))
+    lane_broadcast(osc, A.shape, "return_map", "amplitudes")
     if is_concrete(A) and A.size and not np.all(np.asarray(A) > 0):
         raise ValueError("amplitudes must be > 0 (section amplitude A = xi - xi_S)")
     dt = default_dt(dt, solver)

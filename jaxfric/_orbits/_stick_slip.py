@@ -23,7 +23,7 @@ from .._integrate import (
     SLIP_BACKWARD,
     SLIP_FORWARD,
 )
-from .._oscillator import BeltOscillator
+from .._oscillator import BeltOscillator, require_single
 from ._results import ORBIT_CODES, StickSlipBranch, StickSlipCycle
 from ._section import (
     default_dt,
@@ -228,6 +228,11 @@ def stick_slip_branch(
 
     **Returns:** a [`jaxfric.StickSlipBranch`][].
     """
+    require_single(
+        osc,
+        "stick_slip_branch",
+        hint="vary one parameter with name= and values=, or pass the batched oscillator to jaxfric.stick_slip_cycle",
+    )
     values = jnp.asarray(values, osc_dtype(osc))
     if values.ndim != 1:
         raise ValueError(f"values must be a 1-D array, got shape {values.shape}")
