@@ -6,8 +6,9 @@
   `docs/gallery/<name>.png` and its source).
 - CLI reference: the `<!-- cli-help -->` marker of `cli.md` becomes the output of
   `jaxfric --help` and of `jaxfric COMMAND --help` for every subcommand it lists.
-- Docstring check: a public function or class without a docstring is a warning (so
-  `mkdocs build --strict` fails); public constants without one are listed at info level.
+- Docstring check: a public function, class or constant without a docstring is a warning (so
+  `mkdocs build --strict` fails); a constant's docstring is the string literal right after its
+  assignment (an attribute docstring, as griffe reads it).
 
 The pages are added in `on_files` and put into the nav in `on_config` (the nav entries named
 "API reference" and "Examples" are filled in).
@@ -165,11 +166,11 @@ def _cli_markdown(args: list[str] | None = None, depth: int = 2) -> str:
 
 
 # --------------------------------------------------------------------------- docstrings
-def _check_docstrings() -> None:
-    """Warn for every public function or class (of `jaxfric` and `jaxfric.plot`) without a
-    docstring; list the constants without one."""
+def undocumented() -> list[str]:
+    """The public names of `jaxfric` and `jaxfric.plot` (functions, classes and constants)
+    without a docstring, as griffe (and so mkdocstrings) reads them."""
     pkg = griffe.load("jaxfric", search_paths=[str(ROOT)], resolve_aliases=True)
-    constants = []
+    missing = []
     for prefix, init in (
         ("", PACKAGE / "__init__.py"),
         ("plot.", PACKAGE / "plot" / "__init__.py"),
@@ -178,14 +179,15 @@ def _check_docstrings() -> None:
             continue
         for name in (n for ns in _reexports(init).values() for n in ns):
             obj = pkg[prefix + name]
-            if obj.docstring and obj.docstring.value.strip():
-                continue
-            if obj.is_attribute:
-                constants.append(f"jaxfric.{prefix}{name}")
-            else:
-                log.warning(f"jaxfric.{prefix}{name} has no docstring")
-    if constants:
-        log.info(f"public constants without a docstring: {', '.join(constants)}")
+            if not (obj.docstring and obj.docstring.value.strip()):
+                missing.append(f"jaxfric.{prefix}{name}")
+    return missing
+
+
+def _check_docstrings() -> None:
+    """Warn for every public name without a docstring (`mkdocs build --strict` then fails)."""
+    for name in undocumented():
+        log.warning(f"{name} has no docstring")
 
 
 # --------------------------------------------------------------------------- hooks

@@ -47,7 +47,7 @@ for D, color in zip(D_values, colors):
         a2 = float(c.amplitude)
         ax.plot(a2, 0.0, "o", mfc="white" if not bool(c.stable) else color, mec=color, ms=7)
         line += (
-            f", cycle A2 = {a2:.5g} ({'stable' if bool(c.stable) else 'unstable'}, {c.validity})"
+            f", cycle A2 = {a2:.5g} ({'stable' if bool(c.stable) else 'unstable'}, {jf.CYCLE_VALIDITY.name_of(c.validity)})"
         )
     print(line + f"; max |closed - quadrature| on A <= V0: {err:.1e}")
 ax.plot(0, 0, "ko", ms=5)

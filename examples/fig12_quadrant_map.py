@@ -46,12 +46,15 @@ for (name, o), mk in zip(points.items(), ("o", "s")):
         V0=float(o.V0),
         stick_slip_radius=float(jf.stick_slip_radius(o)),
     )
-    lab = jf.QUADRANT_LABELS[int(q.code[0, 0])]
+    lab = jf.QUADRANT.message_of(int(q.code[0, 0])).split(":")[0]
     print(
         f"{name}: K1 = {k1:.5g}, K2 = {float(K.K2):.5g}, K3 = {k3:.5g} -> {lab}, "
         f"A2 = {float(q.amplitude[0, 0]):.5g} (validity code {int(q.validity_code[0, 0])})"
     )
-fracs = {jf.QUADRANT_LABELS[c]: float(np.mean(code == c)) for c in sorted(jf.QUADRANT_LABELS)}
+fracs = {
+    jf.QUADRANT.message_of(c).split(":")[0]: float(np.mean(code == c))
+    for c in (jf.S_X, jf.S_U, jf.U_S, jf.U_X)
+}
 print("area fractions of the window:", {k: round(v, 3) for k, v in fracs.items()})
 print(f"V0 = {V0:.6g} (B1), stick-slip radius R = {R:.6g} (B2)")
 
@@ -82,7 +85,7 @@ for c, (x, y) in {
     jf.U_S: (-0.06, 0.7),
     jf.U_X: (-0.12, -0.6),
 }.items():
-    ax.text(x, y, jf.QUADRANT_LABELS[c], fontsize=14, ha="center", weight="bold")
+    ax.text(x, y, jf.QUADRANT.message_of(c).split(":")[0], fontsize=14, ha="center", weight="bold")
 for (name, o), mk in zip(points.items(), ("o", "s")):
     K = jf.cubic_coefficients(o)
     ax.plot(float(K.K1), float(K.K3), mk, color="gold", mec="k", ms=8, label=name)

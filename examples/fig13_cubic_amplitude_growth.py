@@ -36,7 +36,7 @@ for (s1, s3), (r, c) in quadrants.items():
     code = int(
         jf.quadrant_map(jnp.array([float(Kc.K1)]), jnp.array([float(Kc.K3)]), V0=V0).code[0, 0]
     )
-    lab = jf.QUADRANT_LABELS[code]
+    lab = jf.QUADRANT.message_of(code).split(":")[0]
     av = jf.averaging(osc, amplitude_range=(1e-4, 0.999 * V0))
     g = jf.amplitude_rate(osc, A, method="closed")
     gq = jf.amplitude_rate(osc, A, method="quadrature")

@@ -39,7 +39,7 @@ for (s1, s3), (r, c) in quadrants.items():
     code = int(
         jf.quadrant_map(jnp.array([float(Kc.K1)]), jnp.array([float(Kc.K3)]), V0=V0).code[0, 0]
     )
-    lab = jf.QUADRANT_LABELS[code]
+    lab = jf.QUADRANT.message_of(code).split(":")[0]
     av = jf.averaging(osc, amplitude_range=(1e-4, 0.999 * V0))
     starts = [0.1, 0.35, 0.52]
     y0 = jnp.array([[xs + a, 0.0] for a in starts])

@@ -5,7 +5,7 @@ Public API; implementation lives in the private modules.
 
 import importlib.metadata as _metadata
 
-from . import _basins, _fit, _integrate
+from . import _averaging, _basins, _fit, _integrate
 from ._averaging import (
     amplitude_rate as amplitude_rate,
     averaged_bifurcation_diagram as averaged_bifurcation_diagram,
@@ -25,7 +25,6 @@ from ._averaging import (
     K_from_k as K_from_k,
     k_from_K as k_from_K,
     OUTSIDE_STICK_SLIP as OUTSIDE_STICK_SLIP,
-    QUADRANT_LABELS as QUADRANT_LABELS,
     quadrant_map as quadrant_map,
     QuadrantMap as QuadrantMap,
     S_U as S_U,
@@ -169,5 +168,10 @@ __getattr__ = _module_getattr(
         ),
         "label_name": (_basins._codes.label_name, "the basin label codes' names"),
         "ORBIT_RESULTS": (RESULTS, "jaxfric.RESULTS"),
+        "QUADRANT_LABELS": (
+            _averaging._maps.QUADRANT_LABELS,
+            "jaxfric.QUADRANT (its items' names and messages: QUADRANT.name_of(code), "
+            "QUADRANT.message_of(code))",
+        ),
     },
 )

@@ -20,7 +20,7 @@ import numpy as np
 import optimistix as optx
 from equinox._enum import EnumerationItem
 
-from ._deprecated import warn_default_change
+from ._deprecated import warn_default_change, warn_deprecated
 
 
 __all__ = [
@@ -31,6 +31,7 @@ __all__ = [
     "QUADRANT",
     "RESULTS",
     "EnumerationItem",
+    "LegacyValidity",
     "check_throw",
     "is_item",
     "report_failures",
@@ -249,6 +250,46 @@ class CYCLE_VALIDITY(eqx.Enumeration, metaclass=_Meta):  # pyright: ignore
 
 _entries_doc(CYCLE_VALIDITY)
 
+# The strings `AveragedCycle.validity` returned before it became an item (until 0.3).
+_OLD_VALIDITY = {"valid": "valid", "touches stick": "touches_stick", "outside": "outside_stick_slip"}
+
+
+class LegacyValidity(EnumerationItem):
+    """A [`jaxfric.CYCLE_VALIDITY`][] item that, for one release, still compares equal to the
+    string `AveragedCycle.validity` used to be (`"valid"`, `"touches stick"`, `"outside"`;
+    with a `DeprecationWarning`). `str()` gives the item's name."""
+
+    def __eq__(self, other):
+        if isinstance(other, str):
+            return _compare_old(self, other)
+        return super().__eq__(other)
+
+    def __ne__(self, other):
+        if isinstance(other, str):
+            return ~_compare_old(self, other)
+        return super().__ne__(other)
+
+    __hash__ = EnumerationItem.__hash__
+
+    def __str__(self) -> str:
+        return str(CYCLE_VALIDITY.name_of(self))
+
+    def __format__(self, spec: str) -> str:
+        return format(str(self), spec)
+
+
+def _compare_old(item, text: str):
+    warn_deprecated(
+        f"comparing AveragedCycle.validity with the string {text!r} is deprecated; it is a "
+        f"jaxfric.CYCLE_VALIDITY item: compare with jaxfric.CYCLE_VALIDITY."
+        f"{_OLD_VALIDITY.get(text, 'valid')}",
+        stacklevel=4,
+    )
+    name = _OLD_VALIDITY.get(text, text)
+    if name not in CYCLE_VALIDITY.names():
+        return np.zeros(np.shape(item._value), bool)
+    return np.asarray(item._value) == CYCLE_VALIDITY.names().index(name)
+
 
 class PORTRAIT(eqx.Enumeration, metaclass=_Meta):  # pyright: ignore
     r"""The type of the steady state's linearisation (`portrait_code`, `LinearStability.kind`)."""
@@ -342,7 +383,7 @@ def report_failures(
     first = enum.names()[int(bad[0])]
     text = (
         f"{function}: {bad.size} {what} failed (see {field}); first: {first}: "
-        f"{enum._index_to_message[int(bad[0])]}"
+        f"{enum._index_to_message[int(bad[0])].rstrip('.')}"
     )
     if throw:
         raise RuntimeError(text)

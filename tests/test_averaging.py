@@ -87,7 +87,7 @@ def test_paper_example_cycle(paper):
     )
     c = av.cycles[0]
     assert abs(float(c.amplitude) - ref) < 1e-12
-    assert not bool(c.stable) and bool(c.valid) and c.validity == "valid"
+    assert not bool(c.stable) and bool(c.valid) and c.validity == jf.CYCLE_VALIDITY.valid
     av3 = jf.averaging(jf.BeltOscillator.paper_example(D=0.03))
     assert not bool(av3.steady_state_stable)
     assert all(not bool(c.valid) for c in av3.cycles)
@@ -241,6 +241,21 @@ def test_hopf_type_consistent_with_mu3(kind):
         )
 
 
+def test_validity_is_an_item_and_the_old_strings_still_compare():
+    av = jf.averaging(jf.BeltOscillator.paper_example(D=0.04))
+    inner, outer = av.cycles  # A2 = 0.238 < V0 = 0.4444 < 0.556: inside and beyond B1
+    V0 = float(av.oscillator.V0)
+    assert float(inner.amplitude) < V0 < float(outer.amplitude)
+    assert inner.validity == jf.CYCLE_VALIDITY.valid
+    assert outer.validity == jf.CYCLE_VALIDITY.touches_stick
+    assert str(outer.validity) == "touches_stick" and f"{inner.validity}" == "valid"
+    for cycle, old, other in ((inner, "valid", "outside"), (outer, "touches stick", "valid")):
+        with pytest.warns(DeprecationWarning, match="CYCLE_VALIDITY item"):
+            assert cycle.validity == old
+        with pytest.warns(DeprecationWarning, match="CYCLE_VALIDITY item"):
+            assert cycle.validity != other
+
+
 def test_validity_borders_B1():
     """Eqs. (44)-(46): the cycle is valid iff A2 < V0, i.e. K3 < -4K1/(3V0^2) for K1 > 0."""
     V0 = 0.5
@@ -262,7 +277,8 @@ def test_quadrant_map_codes():
     code = np.asarray(qm.code)  # rows K3, cols K1
     assert code[1, 1] == jf.S_X and code[0, 1] == jf.S_U
     assert code[1, 0] == jf.U_S and code[0, 0] == jf.U_X
-    assert jf.QUADRANT_LABELS[jf.S_U] == "S/U"
+    assert jf.QUADRANT.name_of(code[0, 1]) == "S_U"
+    assert jf.QUADRANT.message_of(code[0, 1]).startswith("S/U:")
     A = np.asarray(qm.amplitude)
     assert np.isnan(A[1, 1]) and abs(A[0, 1] - math.sqrt(4 / 3)) < 1e-15
     assert np.asarray(qm.validity_code)[0, 1] == jf.OUTSIDE_STICK_SLIP

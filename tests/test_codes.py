@@ -287,7 +287,11 @@ def test_averaging_results_codes_and_to_dict():
     av = jf.averaging(osc)
     d = _json(av)
     assert d["slope_at_zero"] == pytest.approx(float(av.slope_at_zero), rel=1e-15)
-    assert [c["validity"] for c in d["cycles"]] == [c.validity for c in av.cycles]
+    assert [c["validity"] for c in d["cycles"]] == [
+        jf.CYCLE_VALIDITY.name_of(c.validity) for c in av.cycles
+    ]
+    # the exponential law at D = 0.04: the unstable cycle inside B1, the stable one beyond it
+    assert [c["validity"] for c in d["cycles"]] == ["valid", "touches_stick"]
     for c in av.cycles:
         # the validity code is a CYCLE_VALIDITY code: valid exactly when A2 < V0 (cond. 3)
         name = jf.CYCLE_VALIDITY.name_of(c.validity_code)
@@ -308,6 +312,6 @@ def test_averaging_results_codes_and_to_dict():
     q = jf.quadrant_map(jnp.array([0.5, -0.5]), jnp.array([-1.0, 1.0]), V0=osc.V0)
     # rows K3, columns K1 (Fig. 12): K1 > 0 > K3: S/U, K1 < 0 < K3: U/S, K1 K3 > 0: no cycle
     assert jf.QUADRANT.name_of(q.code) == [["S_U", "U_X"], ["S_X", "U_S"]]
-    assert jf.QUADRANT_LABELS[jf.S_U] == jf.QUADRANT.message_of(jf.QUADRANT.S_U).split(":")[0]
+    assert jf.QUADRANT.message_of(jf.S_U).startswith("S/U:")
     assert _json(q)["code"] == [[jf.S_U, jf.U_X], [jf.S_X, jf.U_S]]
     assert isinstance(q.summary(), str) and "f64[" not in repr(q)

@@ -2,6 +2,7 @@
 
 import ast
 import dataclasses
+import functools
 import inspect
 import pathlib
 import re
@@ -13,7 +14,7 @@ import pytest
 
 import jaxfric as jf
 import jaxfric.plot as jp
-from jaxfric import _basins, _fit, _integrate
+from jaxfric import _averaging, _basins, _fit, _integrate
 from jaxfric._deprecated import renamed_kwargs
 
 
@@ -35,6 +36,7 @@ ALIASES = [
     (jf, "DP5", _integrate.DP5, None),
     (jf, "student_t_quantile", _fit._statistics.student_t_quantile, None),
     (jf, "label_name", _basins._codes.label_name, None),
+    (jf, "QUADRANT_LABELS", _averaging._maps.QUADRANT_LABELS, "QUADRANT"),
     (jp, "bifurcation_diagram", jp.numerical_bifurcation_figure, "numerical_bifurcation_figure"),
     (jp, "phase_portrait", jp.phase_portrait_figure, "phase_portrait_figure"),
     (jp, "time_series", jp.time_series_figure, "time_series_figure"),
@@ -64,6 +66,16 @@ def test_deprecated_alias_warns_and_gives_the_new_object(case):
         assert f"{module.__name__}.{new}" in msg
     # old names are not part of the public listing (dir, the API reference)
     assert old not in dir(module)
+
+
+def test_deprecated_quadrant_labels_keep_their_values():
+    # the labels of Fig. 12 as the paper writes them: steady state / cycle (x: no cycle)
+    with pytest.warns(DeprecationWarning, match=r"use jaxfric\.QUADRANT \("):
+        labels = jf.QUADRANT_LABELS
+    assert labels == {0: "S/x", 1: "S/U", 2: "U/S", 3: "U/x"}
+    assert {jf.S_X, jf.S_U, jf.U_S, jf.U_X} == {0, 1, 2, 3}
+    for code, label in labels.items():
+        assert jf.QUADRANT.message_of(code).startswith(label + ":")
 
 
 @pytest.mark.parametrize("module", [jf, jp], ids=lambda m: m.__name__)
@@ -318,14 +330,49 @@ def _public(module):
     return sorted(n for n in dir(module) if not n.startswith("_"))
 
 
-# integer codes without a docstring of their own; they become enumeration members (issue 16)
-_CODES = {
-    "CENTER", "S_U", "S_X", "STABLE_FOCUS", "STABLE_NODE", "U_S", "U_X", "UNSTABLE_FOCUS",
-    "UNSTABLE_NODE", "DIVERGED", "SLIDING_CYCLE", "STEADY_SLIDING", "STICK_SLIP", "UNRESOLVED",
-    "SLIP_BACKWARD", "SLIP_FORWARD", "STICK", "VALID", "TOUCHES_STICK", "OUTSIDE_STICK_SLIP",
-    "QUADRANT_LABELS",
-}  # fmt: skip
 _SUBMODULES = {"cli", "plot"}  # sub-packages, when imported
+
+
+def _attribute_docstring_ast(module: str, name: str) -> str | None:
+    """The attribute docstring of `module.name` (the string expression right after its
+    assignment), following `from .x import name as name` re-exports through the sources."""
+    path = ROOT / pathlib.Path(*module.split("."))
+    path = path / "__init__.py" if path.is_dir() else path.with_suffix(".py")
+    body = ast.parse(path.read_text()).body
+    for i, node in enumerate(body):
+        if isinstance(node, ast.Assign | ast.AnnAssign):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            if any(isinstance(t, ast.Name) and t.id == name for t in targets):
+                after = body[i + 1] if i + 1 < len(body) else None
+                if isinstance(after, ast.Expr) and isinstance(after.value, ast.Constant):
+                    return after.value.value if isinstance(after.value.value, str) else None
+                return None
+        if isinstance(node, ast.ImportFrom) and node.level:
+            for a in node.names:
+                if (a.asname or a.name) == name:
+                    base = module.split(".")
+                    pkg = base if path.name == "__init__.py" else base[:-1]
+                    pkg = pkg[: len(pkg) - (node.level - 1)]
+                    target = ".".join([*pkg, *(node.module.split(".") if node.module else [])])
+                    return _attribute_docstring_ast(target, a.name)
+    return None
+
+
+@functools.cache
+def _griffe_package():
+    import griffe
+
+    return griffe.load("jaxfric", search_paths=[str(ROOT)], resolve_aliases=True)
+
+
+def _attribute_docstring(module: str, name: str) -> str | None:
+    """As mkdocstrings reads it: griffe when installed (the docs extra), else the AST scan."""
+    try:
+        pkg = _griffe_package()
+    except ImportError:
+        return _attribute_docstring_ast(module, name)
+    obj = pkg[name if module == "jaxfric" else f"{module.split('.', 1)[1]}.{name}"]
+    return obj.docstring.value if obj.docstring else None
 
 
 @pytest.mark.parametrize("module", [jf, jp], ids=lambda m: m.__name__)
@@ -341,9 +388,29 @@ def test_every_public_name_has_a_docstring(module):
                 missing.append(name)
         elif inspect.ismodule(obj):
             missing.append(f"{name} (a module re-exported by accident)")
-        elif name not in _CODES and not (type(obj).__doc__ and type(obj).__module__ != "builtins"):
-            missing.append(f"{name} (a constant without a documented type)")
+        else:  # a constant: its attribute docstring, which the API reference shows
+            doc = _attribute_docstring(module.__name__, name)
+            if not (doc and doc.strip()):
+                missing.append(f"{name} (a constant without an attribute docstring)")
     assert not missing, missing
+
+
+def test_constants_are_documented_by_both_readers():
+    # the AST fallback finds the same attribute docstrings as griffe, and misses none
+    constants = [
+        n
+        for n in _public(jf)
+        if not (inspect.isclass(getattr(jf, n)) or callable(getattr(jf, n)))
+        and not inspect.ismodule(getattr(jf, n))
+        and n != "__version__"
+    ]
+    assert {"STEADY_SLIDING", "STICK", "S_U", "VALID", "CENTER"} <= set(constants)
+    for name in constants:
+        doc = _attribute_docstring_ast("jaxfric", name)
+        assert doc and doc.strip(), name
+        assert doc == _attribute_docstring("jaxfric", name), name
+    # and a plain assignment without a string after it has none
+    assert _attribute_docstring_ast("jaxfric._basins._codes", "_CONTINUE") is None
 
 
 @pytest.mark.parametrize("module", [jf, jp], ids=lambda m: m.__name__)
@@ -403,7 +470,8 @@ def test_no_guards_against_the_package_itself():
 
 _OLD_USES = re.compile(
     r"\b(jf|jaxfric)\.(bifurcation_diagram|BifurcationDiagram|SlidingCycle|StickSlipOrbit|rk_step"
-    r"|init_lanes|lane_step|LaneState|smooth_sign|RK4|DP5|student_t_quantile|label_name)\b"
+    r"|init_lanes|lane_step|LaneState|smooth_sign|RK4|DP5|student_t_quantile|label_name"
+    r"|QUADRANT_LABELS)\b"
     r"|\b(jp|jplot)\.(bifurcation_diagram|phase_portrait|time_series|friction_plane_section_figure"
     r"|portrait_section_figure)\b"
     r"|find_limit_cycles\([^)]*\bamplitudes="

@@ -15,7 +15,7 @@ import optimistix as optx
 from jaxtyping import Array, ArrayLike
 
 from .._checks import check_positive, is_concrete
-from .._enum import CYCLE_VALIDITY
+from .._enum import CYCLE_VALIDITY, EnumerationItem, LegacyValidity
 from .._oscillator import BeltOscillator
 from .._report import ResultModule, to_data
 from ._amplitude import _rate_scalar, rate, rate_slope
@@ -52,14 +52,12 @@ def stick_slip_radius(osc: BeltOscillator) -> Array:
 
 
 VALID = CYCLE_VALIDITY.code(CYCLE_VALIDITY.valid)
-"""Cycle validity code: $A < V_0$ (cond. 3 / eq. 44 holds, the cycle stays in sliding)."""
+"""Cycle validity code 0 ([`jaxfric.CYCLE_VALIDITY`][] `valid`): $A < V_0$ (cond. 3 / eq. 44 holds, the cycle stays in sliding)."""
 TOUCHES_STICK = CYCLE_VALIDITY.code(CYCLE_VALIDITY.touches_stick)
-"""Cycle validity code: $V_0 \\le A < R$: between B1 and B2 (Fig. 15); $A$ is no cycle but
+"""Cycle validity code 1 ([`jaxfric.CYCLE_VALIDITY`][] `touches_stick`): $V_0 \\le A < R$: between B1 and B2 (Fig. 15); $A$ is no cycle but
 still separates regions of different growth in sliding."""
 OUTSIDE_STICK_SLIP = CYCLE_VALIDITY.code(CYCLE_VALIDITY.outside_stick_slip)
-"""Cycle validity code: $A \\ge R$, beyond B2 (outside the stick-slip cycle, case x of Fig. 15)."""
-
-_VALIDITY_NAMES = {VALID: "valid", TOUCHES_STICK: "touches stick", OUTSIDE_STICK_SLIP: "outside"}
+"""Cycle validity code 2 ([`jaxfric.CYCLE_VALIDITY`][] `outside_stick_slip`): $A \\ge R$, beyond B2 (outside the stick-slip cycle, case x of Fig. 15)."""
 
 
 def _validity_code(A, V0, R):
@@ -153,9 +151,13 @@ class AveragedCycle(ResultModule):
     validity_code: Array
 
     @property
-    def validity(self) -> str:
-        """`"valid"`, `"touches stick"` or `"outside"` (see `validity_code`)."""
-        return _VALIDITY_NAMES[int(np.asarray(self.validity_code))]
+    def validity(self) -> EnumerationItem:
+        """The [`jaxfric.CYCLE_VALIDITY`][] item of `validity_code` (`valid`, `touches_stick`,
+        `outside_stick_slip`); compare with `cycle.validity == jf.CYCLE_VALIDITY.valid`.
+        Comparing with the old strings (`"valid"`, `"touches stick"`, `"outside"`) still works
+        until 0.3, with a `DeprecationWarning`."""
+        idx = CYCLE_VALIDITY._index_of(np.asarray(self.validity_code))
+        return LegacyValidity(np.asarray(idx, np.int32), CYCLE_VALIDITY)
 
 
 class Averaging(ResultModule):
@@ -245,7 +247,7 @@ class Averaging(ResultModule):
                     "slope": float(c.slope),
                     "stable": bool(c.stable),
                     "valid": bool(c.valid),
-                    "validity": c.validity,
+                    "validity": CYCLE_VALIDITY.name_of(c.validity),
                 }
                 for c in self.cycles
             ],

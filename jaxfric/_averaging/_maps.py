@@ -44,10 +44,15 @@ from ._hopf import extended_damping as _K1
 
 # the PORTRAIT codes of the steady state's linearisation
 UNSTABLE_NODE = PORTRAIT.code(PORTRAIT.unstable_node)
+r"""Portrait code -2 ([`jaxfric.PORTRAIT`][] `unstable_node`): an unstable node, $K_1 \le -2$."""
 UNSTABLE_FOCUS = PORTRAIT.code(PORTRAIT.unstable_focus)
+"""Portrait code -1 ([`jaxfric.PORTRAIT`][] `unstable_focus`): an unstable focus, $-2 < K_1 < 0$."""
 CENTER = PORTRAIT.code(PORTRAIT.center)
+"""Portrait code 0 ([`jaxfric.PORTRAIT`][] `center`): a center, $K_1 = 0$ (not hyperbolic)."""
 STABLE_FOCUS = PORTRAIT.code(PORTRAIT.stable_focus)
+"""Portrait code 1 ([`jaxfric.PORTRAIT`][] `stable_focus`): a stable focus, $0 < K_1 < 2$."""
 STABLE_NODE = PORTRAIT.code(PORTRAIT.stable_node)
+r"""Portrait code 2 ([`jaxfric.PORTRAIT`][] `stable_node`): a stable node, $K_1 \ge 2$."""
 _KIND_NAMES = {
     UNSTABLE_NODE: "unstable node",
     UNSTABLE_FOCUS: "unstable focus",
@@ -318,14 +323,19 @@ def stability_map(
 
 # quadrant codes (steady-state stability / cycle), Fig. 12: the QUADRANT codes
 S_X = QUADRANT.code(QUADRANT.S_X)
+r"""Quadrant code 0 ([`jaxfric.QUADRANT`][] `S_X`, "S/x" of Fig. 12): stable steady state, no cycle ($K_1 > 0$, $K_3 \ge 0$)."""
 S_U = QUADRANT.code(QUADRANT.S_U)
+r"""Quadrant code 1 ([`jaxfric.QUADRANT`][] `S_U`, "S/U"): stable steady state inside an unstable cycle ($K_1 > 0 > K_3$)."""
 U_S = QUADRANT.code(QUADRANT.U_S)
+r"""Quadrant code 2 ([`jaxfric.QUADRANT`][] `U_S`, "U/S"): unstable steady state inside a stable cycle ($K_1 < 0 < K_3$)."""
 U_X = QUADRANT.code(QUADRANT.U_X)
+r"""Quadrant code 3 ([`jaxfric.QUADRANT`][] `U_X`, "U/x"): unstable steady state, no cycle ($K_1 < 0$, $K_3 \le 0$)."""
 QUADRANT_LABELS = {
     QUADRANT.code(getattr(QUADRANT, n)): m.split(":")[0] for n, m in QUADRANT.messages().items()
 }
 """Labels of the quadrant codes of Fig. 12: steady state (S stable, U unstable) / cycle
-(U unstable, S stable, x none)."""
+(U unstable, S stable, x none). Deprecated as `jaxfric.QUADRANT_LABELS`: the label is the start
+of the [`jaxfric.QUADRANT`][] item's message."""
 
 
 class QuadrantMap(ResultModule):
@@ -338,7 +348,8 @@ class QuadrantMap(ResultModule):
     - `K1`, `K3`: the axes.
     - `code`: a [`jaxfric.QUADRANT`][] code: [`jaxfric.S_X`][] (0, "S/x": $K_1 > 0, K_3 \ge 0$), `S_U` (1, "S/U": stable steady
       state inside an unstable cycle, $K_1 > 0 > K_3$), `U_S` (2, "U/S": unstable steady state
-      inside a stable cycle, $K_1 < 0 < K_3$), `U_X` (3, "U/x"); see `QUADRANT_LABELS`.
+      inside a stable cycle, $K_1 < 0 < K_3$), `U_X` (3, "U/x"); `jf.QUADRANT.name_of(code)` and
+      `jf.QUADRANT.message_of(code)` name them.
     - `amplitude`: $A_2 = \sqrt{-4K_1/(3K_3)}$ (eq. 36), NaN where $K_1K_3 \ge 0$.
     - `validity_code`: per point, [`jaxfric.VALID`][] ($A_2 < V_0$, inside B1, eqs. 44-46),
       `TOUCHES_STICK` (between B1 and B2), `OUTSIDE_STICK_SLIP` (beyond B2), -1 (no cycle).

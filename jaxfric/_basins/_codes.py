@@ -14,10 +14,15 @@ from __future__ import annotations
 
 
 UNRESOLVED = -1
+"""Basin label -1 ([`jaxfric.BASIN_LABELS`][] `unresolved`): not classified within the time horizon."""
 STEADY_SLIDING = 1
+r"""Basin label 1 ([`jaxfric.BASIN_LABELS`][] `steady_sliding`): converges to steady sliding $(\xi_S, 0)$."""
 STICK_SLIP = 2
+"""Basin label 2 ([`jaxfric.BASIN_LABELS`][] `stick_slip`): ends on the stick-slip cycle."""
 DIVERGED = 3
+"""Basin label 3 ([`jaxfric.BASIN_LABELS`][] `diverged`): the state became non-finite or left every bounded region."""
 SLIDING_CYCLE = 4
+"""Basin label 4 ([`jaxfric.BASIN_LABELS`][] `sliding_cycle`): the smallest stable pure-sliding limit cycle; the $k$-th stable sliding cycle (by increasing section amplitude) has label `SLIDING_CYCLE + k`."""
 
 # internal: "keep integrating" in the interval table of the fast path (never an output label)
 _CONTINUE = -2

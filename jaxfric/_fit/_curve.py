@@ -20,6 +20,7 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, ArrayLike
 
+from .._enum import report_failures
 from .._friction import AbstractFrictionLaw, Tabulated
 from .._oscillator import require_single
 from .._report import ResultModule
@@ -351,6 +352,7 @@ def fit_friction(
     max_steps: int = 256,
     cond_threshold: float = 1e4,
     warn: bool = True,
+    throw: bool | None = None,
 ) -> FitResult:
     r"""Fit a friction law $\mu(w;\theta)$ to measured points $(w_i, \mu_i)$.
 
@@ -395,6 +397,10 @@ def fit_friction(
     - `cond_threshold`: identifiability threshold on the condition number of the
       column-normalised Jacobian (rank deficiency counts as infinite condition number).
     - `warn`: emit the `IdentifiabilityWarning` (the `identifiable` field is set regardless).
+
+    - `throw`: as in [`jaxfric.simulate`][]: `True` raises a `RuntimeError` (with the
+      outcome's message) when a fit did not succeed, `False` never; default `None`: a
+      `RuntimeWarning` then. The outcome stays in `result` either way.
 
     **Returns:** a [`jaxfric.FitResult`][].
 
@@ -507,7 +513,9 @@ def fit_friction(
         )
     if warn:
         _maybe_warn(out)
-    return out
+    return report_failures(
+        "fit_friction", out.result, throw, out, what="fit(s)", field="FitResult.result"
+    )
 
 
 def _maybe_warn(fit: FitResult) -> None:

@@ -13,6 +13,7 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, ArrayLike
 
+from .._enum import report_failures
 from .._integrate import SaveAt, simulate
 from .._oscillator import BeltOscillator, check_state, require_single
 from .._report import ResultModule
@@ -234,6 +235,7 @@ def fit_trajectory(
     max_steps: int = 100,
     cond_threshold: float = 1e6,
     warn: bool = True,
+    throw: bool | None = None,
 ) -> TrajectoryFit:
     r"""Recover friction-law parameters (and optionally `D`, `V0`) from a recorded motion.
 
@@ -270,6 +272,10 @@ def fit_trajectory(
       Jacobian is less well scaled than a curve's, hence the larger default).
     - `warn`: emit an [`jaxfric.IdentifiabilityWarning`][] naming the parameters the data
       cannot tell apart (the `identifiable` field is set regardless).
+
+    - `throw`: as in [`jaxfric.simulate`][]: `True` raises a `RuntimeError` (with the
+      outcome's message) when the fit did not succeed, `False` never; default `None`: a
+      `RuntimeWarning` then. The outcome stays in `result` either way.
 
     **Returns:** a [`jaxfric.TrajectoryFit`][].
     """
@@ -379,4 +385,6 @@ def fit_trajectory(
             IdentifiabilityWarning,
             stacklevel=2,
         )
-    return out
+    return report_failures(
+        "fit_trajectory", out.result, throw, out, what="fit(s)", field="TrajectoryFit.result"
+    )

@@ -14,8 +14,11 @@ from ._field import _smooth_accel
 
 
 SLIP_FORWARD = 1
+"""Mode code 1 ([`jaxfric.MODE`][] `slip_forward`): slipping forward, $w > 0$ (the belt is faster than the mass)."""
 STICK = 0
+"""Mode code 0 ([`jaxfric.MODE`][] `stick`): sticking to the belt, $w = 0$."""
 SLIP_BACKWARD = -1
+"""Mode code -1 ([`jaxfric.MODE`][] `slip_backward`): slipping backward, $w < 0$ (the mass is faster than the belt)."""
 
 
 class _Codes:

@@ -7,7 +7,7 @@ import jax.lax as lax
 import jax.numpy as jnp
 from jaxtyping import ArrayLike
 
-from .._enum import RESULTS
+from .._enum import report_failures, RESULTS
 from .._integrate import (
     _C_NONFINITE,
     _C_REVERSE,
@@ -183,6 +183,7 @@ def stick_slip_cycle(
     dt: float | None = None,
     max_time: float = 400.0,
     solver: str = "dopri8",
+    throw: bool | None = None,
 ) -> StickSlipCycle:
     r"""The stick-slip cycle: the orbit from the common stick-exit state until it sticks again.
 
@@ -200,6 +201,9 @@ def stick_slip_cycle(
     - `dt`, `solver`: RK step and tableau as in [`jaxfric.return_map`][].
     - `max_time`: horizon; if the orbit neither sticks nor decays by then, `exists` is False and
       `result` is `no_return` (e.g. extremely slow growth near a Hopf point).
+    - `throw`: as in [`jaxfric.simulate`][]: `True` raises a `RuntimeError` (with the
+      outcome's message) if some orbit failed (`no_return`, `nonfinite`; `decayed` is an
+      outcome: the cycle does not exist), `False` never; default `None`: a `RuntimeWarning`.
 
     **Returns:** a [`jaxfric.StickSlipCycle`][].
     """
@@ -207,7 +211,16 @@ def stick_slip_cycle(
     ms = max_steps_for(max_time, dt)
     r = _stick_slip_jit(plain(osc), *traced(osc, dt, ms), solver)
     amp = jnp.maximum(jnp.abs(r["velocity_max"]), jnp.abs(r["velocity_min"]))
-    return StickSlipCycle(amplitude=amp, position_amplitude=0.5 * (r["xi_max"] - r["xi_min"]), **r)
+    ss = StickSlipCycle(amplitude=amp, position_amplitude=0.5 * (r["xi_max"] - r["xi_min"]), **r)
+    return report_failures(
+        "stick_slip_cycle",
+        ss.result,
+        throw,
+        ss,
+        ok=("successful", "decayed"),
+        what="orbit(s)",
+        field="StickSlipCycle.result",
+    )
 
 
 def _osc_at(osc, name, p):
@@ -237,5 +250,5 @@ def stick_slip_branch(
     if values.ndim != 1:
         raise ValueError(f"values must be a 1-D array, got shape {values.shape}")
     lanes = _osc_at(osc, name, values)
-    ss = stick_slip_cycle(lanes, dt=dt, max_time=max_time, solver=solver)
+    ss = stick_slip_cycle(lanes, dt=dt, max_time=max_time, solver=solver, throw=False)
     return StickSlipBranch(parameter_name=name, parameter=values, cycles=ss)

@@ -124,7 +124,7 @@ def run(args) -> int:
     for c in av.cycles:
         print(
             f"  averaged cycle: A = {_f(c.amplitude):.6g}, "
-            f"{'stable' if bool(c.stable) else 'unstable'}, {c.validity}"
+            f"{'stable' if bool(c.stable) else 'unstable'}, {jf.CYCLE_VALIDITY.name_of(c.validity)}"
         )
     summary["averaging"] = dict(av.to_dict(), hopf_border_D=border)
     steps.update(1)
