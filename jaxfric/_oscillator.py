@@ -390,7 +390,7 @@ def batch_shape(osc: BeltOscillator) -> tuple[int, ...]:
     are one curve, never a batch.
     """
     shapes = []
-    for leaf in jax.tree.leaves(osc, is_leaf=_is_curve):
+    for leaf in jax.tree.leaves((osc.D, osc.V0, osc.law), is_leaf=_is_curve):
         if not _is_curve(leaf):
             shapes.append(np.shape(leaf))
     try:
@@ -411,8 +411,10 @@ def batched_fields(obj: BeltOscillator | AbstractFrictionLaw) -> dict[str, tuple
             return {}
         values = {name: getattr(obj, name) for name in obj.parameter_names}
     else:
-        values = {"D": obj.D, "V0": obj.V0}
-        values.update({f"law.{k}": v for k, v in batched_fields(obj.law).items()})
+        law = (
+            {} if _is_curve(obj.law) else {n: getattr(obj.law, n) for n in obj.law.parameter_names}
+        )
+        values = {"D": obj.D, "V0": obj.V0, **{f"law.{k}": v for k, v in law.items()}}
     return {k: tuple(np.shape(v)) for k, v in values.items() if np.ndim(v) != 0}
 
 
@@ -428,6 +430,12 @@ def lanes_of(osc: BeltOscillator, shape: tuple[int, ...]) -> BeltOscillator:
         osc,
         is_leaf=_is_curve,
     )
+
+
+def lane_axes(osc: BeltOscillator):
+    """`in_axes` of `jax.vmap` over an oscillator made by `lanes_of` (0 for the parameter
+    leaves, `None` for a tabulated curve)."""
+    return jax.tree.map(lambda x: None if _is_curve(x) else 0, osc, is_leaf=_is_curve)
 
 
 def require_single(

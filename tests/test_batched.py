@@ -200,3 +200,141 @@ def test_single_values_only():
         jf.friction_planes(D=0.01, V0=V0_BATCH)
     with pytest.raises(ValueError, match="broadcast"):
         jf.hopf_border(jf.BeltOscillator(D=jnp.ones(2) * 0.01, V0=V0_BATCH, law=LAWS[jf.Cubic]))
+
+
+# ----------------------------------------------------------------------------- beyond averaging
+# simulate, limit_cycle, stick_slip_cycle and return_map are elementwise over batched parameter
+# fields (one parameter set per lane); the reference is the per-element call (a loop), or
+# jax.vmap over the same function where noted.
+TS = jnp.linspace(0.0, 12.0, 7)
+
+
+@law_types
+def test_simulate(law_type):
+    osc = _batched(law_type)
+    y0 = jnp.array([[0.4, 0.0], [0.1, 0.3], [-0.2, -0.4]])
+    kw = dict(saveat=jf.SaveAt(ts=TS), throw=False)
+    got = jf.simulate(osc, y0, 12.0, chunk_size=2, **kw)  # two chunks: the parameters follow
+    assert got.ys.shape == (N, len(TS), 2)
+    ref = jax.vmap(lambda o, y: jf.simulate(o, y, 12.0, **kw), in_axes=(_in_axes(osc), 0))(osc, y0)
+    for field in ("ys", "modes", "n_sticks", "first_stick_time", "n_steps"):
+        _close(getattr(got, field), getattr(ref, field))
+    for i in range(N):
+        one = jf.simulate(_element(osc, i), y0[i], 12.0, **kw)
+        _close(got.ys[i], one.ys, rtol=1e-12, atol=1e-12)
+        assert int(got.n_sticks[i]) == int(one.n_sticks)
+    # one initial state for every parameter set broadcasts
+    _close(
+        jf.simulate(osc, y0[0], 12.0, **kw).ys[2],
+        jf.simulate(_element(osc, 2), y0[0], 12.0, **kw).ys,
+    )
+
+
+def test_simulate_batch_must_broadcast_with_y0():
+    osc = _batched(jf.ExponentialDecay)
+    with pytest.raises(ValueError, match=r"D \(shape \(3,\)\), V0 \(shape \(3,\)\), law\.alpha"):
+        jf.simulate(osc, jnp.zeros((2, 2)), 1.0)
+
+
+@law_types
+def test_limit_cycle(law_type):
+    osc = _batched(law_type)
+    guess = 0.25
+    got = jf.limit_cycle(osc, guess, throw=False)
+    assert got.section_amplitude.shape == (N,) and got.section_state.shape == (N, 2)
+    for i in range(N):
+        one = jf.limit_cycle(_element(osc, i), guess, throw=False)
+        assert jf.RESULTS.name_of(got.result)[i] == jf.RESULTS.name_of(one.result)
+        A = float(one.section_amplitude)
+        if (
+            one.result == jf.RESULTS.successful and 1e-6 < A != guess
+        ):  # a cycle, not the steady state
+            for field in ("section_amplitude", "period", "multiplier", "velocity_amplitude"):
+                _close(getattr(got, field)[i], getattr(one, field), rtol=1e-9, atol=1e-12)
+
+
+def test_limit_cycle_paper_cycles():
+    # the unstable cycle of the exponential law near the Hopf border D = 0.03654 (Fig. 7):
+    # three damping values, three cycles, each equal to its own call
+    paper = jf.BeltOscillator.paper_example(D=0.04)
+    osc = jf.BeltOscillator(D=jnp.array([0.038, 0.04, 0.042]), V0=paper.V0, law=paper.law)
+    got = jf.limit_cycle(osc, 0.25)
+    assert bool(jnp.all(got.result == jf.RESULTS.successful))
+    A = np.asarray(got.section_amplitude)
+    assert np.all(np.diff(A) > 0) and np.all(A > 0.05)  # the cycle grows away from the border
+    for i, D in enumerate((0.038, 0.04, 0.042)):
+        one = jf.limit_cycle(paper.replace(D=D), 0.25)
+        _close(A[i], one.section_amplitude, rtol=1e-11)
+        _close(got.multiplier[i], one.multiplier, rtol=1e-9)
+        assert float(one.multiplier) > 1  # unstable (subcritical Hopf)
+    # a batch of guesses per parameter set: shape (2, 3)
+    two = jf.limit_cycle(osc, jnp.array([[0.25], [0.3]]))
+    assert two.section_amplitude.shape == (2, 3)
+    _close(two.section_amplitude[0], A, rtol=1e-11)
+
+
+@law_types
+def test_stick_slip_cycle(law_type):
+    osc = _batched(law_type)
+    got = jf.stick_slip_cycle(osc, throw=False)
+    assert got.period.shape == (N,)
+    for i in range(N):
+        one = jf.stick_slip_cycle(_element(osc, i), throw=False)
+        assert jf.RESULTS.name_of(got.result)[i] == jf.RESULTS.name_of(one.result)
+        for field in ("period", "stick_time", "xi_min", "xi_max", "amplitude", "n_reversals"):
+            _close(getattr(got, field)[i], getattr(one, field), rtol=1e-12, atol=1e-13)
+
+
+@law_types
+def test_return_map(law_type):
+    osc = _batched(law_type)
+    A = jnp.array([0.1, 0.2, 0.3])
+    got = jf.return_map(osc, A, derivative=True)
+    for i in range(N):
+        one = jf.return_map(_element(osc, i), A[i], derivative=True)
+        assert jf.RESULTS.name_of(got.result)[i] == jf.RESULTS.name_of(one.result)
+        for field in ("image", "period", "derivative", "velocity_max"):
+            _close(getattr(got, field)[i], getattr(one, field), rtol=1e-12, atol=1e-13)
+    with pytest.raises(ValueError, match=r"return_map: the batched parameter\(s\) D .*amplitudes"):
+        jf.return_map(osc, jnp.array([0.1, 0.2]))
+
+
+def _single_only(osc, law_type):
+    """The public functions that take one parameter set, as calls on `osc`."""
+    law = LAWS[law_type]
+    ts = jnp.linspace(0.0, 1.0, 11)
+    return {
+        "find_limit_cycles": lambda: jf.find_limit_cycles(osc, n=4),
+        "find_attractors": lambda: jf.find_attractors(osc),
+        "basins": lambda: jf.basins(osc, (np.zeros(2), np.zeros(2))),
+        "basin_grid": lambda: jf.basin_grid(osc, (2, 2)),
+        "basin_sweep": lambda: jf.basin_sweep(osc, "D", [0.01], (np.zeros(2), np.zeros(2))),
+        "continue_cycles": lambda: jf.continue_cycles(osc, "D", amplitude=0.2),
+        "numerical_bifurcation_diagram": lambda: jf.numerical_bifurcation_diagram(
+            osc, "D", (0.01, 0.02)
+        ),
+        "stick_slip_branch": lambda: jf.stick_slip_branch(osc, "D", jnp.array([0.01])),
+        "fit_trajectory": lambda: jf.fit_trajectory(osc, ts, jnp.zeros(11)),
+        "sensitivities": lambda: jf.sensitivities(osc),
+        "fit_friction": (
+            None
+            if isinstance(law, jf.Tabulated)
+            else lambda: jf.fit_friction(osc.law, jnp.linspace(0.1, 1, 8), jnp.ones(8))
+        ),
+    }
+
+
+@law_types
+def test_single_parameter_set_functions_raise(law_type):
+    osc = _batched(law_type)
+    fields = ["D", "V0"] + [f"law.{n}" for n in _scalar_fields(osc.law)[-1:]]
+    for name, call in _single_only(osc, law_type).items():
+        if call is None:
+            continue
+        with pytest.raises(ValueError, match="batched parameter") as err:
+            call()
+        msg = str(err.value)
+        assert msg.startswith(f"{name}:"), msg
+        want = [f[4:] for f in fields[2:]] if name == "fit_friction" else fields
+        assert all(f"{f} (shape (3,))" in msg for f in want), msg
+        assert "loop" in msg or "once per" in msg, msg

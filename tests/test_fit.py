@@ -125,10 +125,13 @@ def test_fixed_parameters():
 
 def test_bounds_hold_by_reparameterisation():
     mu = _data(6)
-    fit = jf.fit_friction(TRUE.replace(alpha=3.0), W, mu, bounds={"alpha": (2.5, 5.0)})
+    # the optimum sits on the bound (at infinity in the unconstrained variable): the optimiser
+    # stops at max_steps, reported in .result (throw=False: no warning for it)
+    fit = jf.fit_friction(TRUE.replace(alpha=3.0), W, mu, bounds={"alpha": (2.5, 5.0)}, throw=False)
+    assert fit.result == jf.FIT_RESULTS.nonlinear_max_steps_reached
     a = float(fit.law.alpha)
     assert 2.5 <= a <= 5.0 and a < 2.52  # pushed to the lower bound (truth is 2.0)
-    fit = jf.fit_friction(TRUE, W, mu, bounds={"mu_inf": (None, 0.2)})
+    fit = jf.fit_friction(TRUE, W, mu, bounds={"mu_inf": (None, 0.2)}, throw=False)
     assert float(fit.law.mu_inf) <= 0.2
     # the unconstrained optimum is inside loose bounds: same answer as no bounds
     f0 = jf.fit_friction(TRUE, W, mu)

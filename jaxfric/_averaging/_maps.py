@@ -334,8 +334,8 @@ QUADRANT_LABELS = {
     QUADRANT.code(getattr(QUADRANT, n)): m.split(":")[0] for n, m in QUADRANT.messages().items()
 }
 """Labels of the quadrant codes of Fig. 12: steady state (S stable, U unstable) / cycle
-(U unstable, S stable, x none). Deprecated as `jaxfric.QUADRANT_LABELS`: the label is the start
-of the [`jaxfric.QUADRANT`][] item's message."""
+(U unstable, S stable, x none). The public name `QUADRANT_LABELS` is deprecated: the label is the
+start of the [`jaxfric.QUADRANT`][] item's message."""
 
 
 class QuadrantMap(ResultModule):

@@ -15,7 +15,7 @@ from jaxtyping import ArrayLike
 from .._checks import check_positive, check_range
 from .._deprecated import renamed_kwargs
 from .._enum import report_failures, RESULTS
-from .._oscillator import batch_shape, BeltOscillator, lanes_of, require_single
+from .._oscillator import batch_shape, BeltOscillator, lane_axes, lanes_of, require_single
 from ._results import LimitCycle, ReturnMap
 from ._return_map import _return_map_impl, return_map
 from ._search import polish_newton, sign_changes
@@ -81,6 +81,29 @@ def _bracketed_newton(osc, a, b, fa, dt, max_time, solver, rtol, atol, max_iter=
     return _cycle_from_map(osc, rm)
 
 
+def _limit_cycles(osc, A0, *, dt, max_time, solver, rtol, atol, max_newton) -> LimitCycle:
+    """Newton on $P(A) - A$ for the 1-D amplitudes `A0` of one oscillator (all together)."""
+    dt = _default_dt(dt, solver)
+    ms = _max_steps(max_time, dt)
+    A, ok = _newton_cycles(plain(osc), A0, *_traced(osc, dt, ms), solver, rtol, atol, max_newton)
+    A = jnp.where(A > 0, A, A0)
+    rm = return_map(osc, A, dt=dt, max_time=max_time, solver=solver, derivative=True)
+    cyc = _cycle_from_map(osc, rm)
+    # Newton's termination is over all lanes together: judge each lane by its residual
+    bad = (A <= 0) | (~ok & ~(cyc.residual <= 1e3 * (rtol * A + atol)))
+    return eqx.tree_at(
+        lambda c: c.result,
+        cyc,
+        RESULTS.from_code(
+            jnp.where(
+                bad & (cyc.result == RESULTS.successful),
+                RESULTS.code(RESULTS.no_return),
+                RESULTS.code(cyc.result),
+            )
+        ),
+    )
+
+
 def limit_cycle(
     osc: BeltOscillator,
     amplitude: ArrayLike,
@@ -111,28 +134,22 @@ def limit_cycle(
     Newton iteration gives `result = no_return`.
     """
     A0 = jnp.asarray(amplitude, _dtype(osc))
-    shape = lane_broadcast(osc, A0.shape, "limit_cycle", "amplitude")
-    lanes = lanes_of(osc, shape) if batch_shape(osc) else osc
-    A0 = jnp.broadcast_to(A0, shape).ravel()  # one Newton lane per cycle (and parameter set)
-    dt = _default_dt(dt, solver)
-    ms = _max_steps(max_time, dt)
-    A, ok = _newton_cycles(plain(lanes), A0, *_traced(osc, dt, ms), solver, rtol, atol, max_newton)
-    A = jnp.where(A > 0, A, A0)
-    rm = return_map(lanes, A, dt=dt, max_time=max_time, solver=solver, derivative=True)
-    cyc = _cycle_from_map(lanes, rm)
-    # Newton's termination is over all lanes together: judge each lane by its residual
-    bad = (A <= 0) | (~ok & ~(cyc.residual <= 1e3 * (rtol * A + atol)))
-    cyc = eqx.tree_at(
-        lambda c: c.result,
-        cyc,
-        RESULTS.from_code(
-            jnp.where(
-                bad & (cyc.result == RESULTS.successful),
-                RESULTS.code(RESULTS.no_return),
-                RESULTS.code(cyc.result),
-            )
-        ),
-    )
+    kw = dict(dt=dt, max_time=max_time, solver=solver, rtol=rtol, atol=atol, max_newton=max_newton)
+    if batch_shape(osc):
+        # one parameter set per cycle: the values of jax.vmap over the parameter sets (each
+        # Newton iteration stops on its own lane's criterion)
+        shape = lane_broadcast(osc, A0.shape, "limit_cycle", "amplitude")
+        lanes = lanes_of(osc, shape)
+
+        def one(o, a):
+            return jax.tree.map(lambda x: x[0], _limit_cycles(o, a[None], **kw))
+
+        cyc = jax.vmap(one, in_axes=(lane_axes(lanes), 0))(
+            lanes, jnp.broadcast_to(A0, shape).ravel()
+        )
+    else:
+        shape = A0.shape
+        cyc = _limit_cycles(osc, A0.ravel(), **kw)
     cyc = jax.tree.map(lambda x: x.reshape(shape + x.shape[1:]), cyc)
     return report_failures(
         "limit_cycle", cyc.result, throw, cyc, what="cycle(s)", field="LimitCycle.result"

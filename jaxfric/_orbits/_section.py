@@ -90,9 +90,9 @@ def osc_dtype(osc, *xs):
 
 
 def lane_shape(osc, *xs):
-    arrays = [jnp.asarray(osc.D), jnp.asarray(osc.V0)] + [jnp.asarray(x) for x in xs]
-    arrays += [jnp.asarray(x) for x in jax.tree.leaves(osc.law)]
-    return jnp.broadcast_shapes(*[a.shape for a in arrays])
+    """The broadcast shape of the oscillator's batch and the arrays `xs` (a tabulated curve is
+    one law shared by every lane, not a batch)."""
+    return jnp.broadcast_shapes(batch_shape(osc), *[jnp.shape(x) for x in xs])
 
 
 def lane_broadcast(osc, shape, function, name):

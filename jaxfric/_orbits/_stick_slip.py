@@ -244,7 +244,7 @@ def stick_slip_branch(
     require_single(
         osc,
         "stick_slip_branch",
-        hint="vary one parameter with name= and values=, or pass the batched oscillator to jaxfric.stick_slip_cycle",
+        hint="pass the batched oscillator to jaxfric.stick_slip_cycle (elementwise), or loop over the parameter sets",
     )
     values = jnp.asarray(values, osc_dtype(osc))
     if values.ndim != 1:

@@ -184,7 +184,14 @@ def run(args) -> int:
     law = law_name
     if start:
         law = jf.initial_guess(law_name, w, mu).replace(**start)
-    kw = dict(fixed=fixed, bounds=bounds or None, starts=args.starts, max_steps=args.max_steps)
+    # a failed fit is reported below (and makes the command fail), not as a warning
+    kw = dict(
+        fixed=fixed,
+        bounds=bounds or None,
+        starts=args.starts,
+        max_steps=args.max_steps,
+        throw=False,
+    )
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", jf.IdentifiabilityWarning)
         with o.phase(args, f"fit {law_name} ({args.starts} starts)"):
@@ -193,7 +200,12 @@ def run(args) -> int:
         if compare:
             with o.phase(args, f"compare {len(compare) + 1} laws"):
                 comparison = jf.compare_laws(
-                    [law] + compare, w, mu, starts=args.starts, max_steps=args.max_steps
+                    [law] + compare,
+                    w,
+                    mu,
+                    starts=args.starts,
+                    max_steps=args.max_steps,
+                    throw=False,
                 )
     if not bool(fit.success) or not np.all(np.isfinite(np.asarray(fit.values))):
         print(
