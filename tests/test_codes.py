@@ -2,6 +2,8 @@
 deprecated spellings, and forward/reverse derivatives through `simulate` with the defaults."""
 
 import json
+import re
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -315,3 +317,87 @@ def test_averaging_results_codes_and_to_dict():
     assert jf.QUADRANT.message_of(jf.S_U).startswith("S/U:")
     assert _json(q)["code"] == [[jf.S_U, jf.U_X], [jf.S_X, jf.U_S]]
     assert isinstance(q.summary(), str) and "f64[" not in repr(q)
+
+
+# --------------------------------------------------------------------------- throw=
+# throw= as in simulate: None warns when an element failed, True raises with the outcome's
+# message, False is silent; the outcome stays in .result in every mode.
+_PAPER = jf.BeltOscillator.paper_example(D=0.04)
+_W = jnp.linspace(0.05, 1.5, 12)
+
+
+def _trajectory_data():
+    osc = jf.BeltOscillator.paper_example(D=0.03)
+    ts = jnp.linspace(0.2, 4.0, 20)
+    y0 = jnp.array([float(osc.steady_state()) + 0.3, 0.0])
+    kw = dict(switch="smooth", eps=1e-3, dt=0.02)
+    sol = jf.simulate(osc, y0, 4.0, saveat=jf.SaveAt(ts=ts), throw=False, **kw)
+    return osc, ts, np.asarray(sol.ys[:, 0]), y0, kw
+
+
+def _fit_trajectory(max_steps, throw):
+    osc, ts, xi, y0, kw = _trajectory_data()
+    # start off the truth in D only: one free parameter, a few Gauss-Newton steps
+    return jf.fit_trajectory(
+        osc.replace(D=0.035), ts, xi, y0=y0, params=("D",), max_steps=max_steps, throw=throw, **kw
+    )
+
+
+THROW_CASES = {
+    # name: (failing call, successful call, the failure's item, its RESULTS-like enumeration)
+    "limit_cycle": (
+        lambda throw: jf.limit_cycle(_PAPER, 0.25, max_time=1.0, throw=throw),  # no return in 1
+        lambda throw: jf.limit_cycle(_PAPER, 0.25, throw=throw),
+        jf.RESULTS.no_return,
+    ),
+    "stick_slip_cycle": (
+        lambda throw: jf.stick_slip_cycle(_PAPER.replace(D=0.02), max_time=1.0, throw=throw),
+        lambda throw: jf.stick_slip_cycle(_PAPER.replace(D=0.02), throw=throw),
+        jf.RESULTS.no_return,
+    ),
+    "fit_friction": (
+        lambda throw: jf.fit_friction(
+            "exponential", _W, _PAPER.law(_W) + 0.01 * jnp.sin(7 * _W), max_steps=2, throw=throw
+        ),
+        lambda throw: jf.fit_friction("exponential", _W, _PAPER.law(_W), throw=throw),
+        jf.FIT_RESULTS.nonlinear_max_steps_reached,
+    ),
+    "fit_trajectory": (
+        lambda throw: _fit_trajectory(1, throw),
+        lambda throw: _fit_trajectory(50, throw),
+        jf.FIT_RESULTS.nonlinear_max_steps_reached,
+    ),
+}
+
+
+@pytest.mark.parametrize("name", list(THROW_CASES))
+def test_throw_modes(name):
+    fail, succeed, item = THROW_CASES[name]
+    enum = item._enumeration
+    message = enum[item].rstrip(".")
+    with pytest.warns(RuntimeWarning, match=rf"^{name}: 1 \w+\(s\) failed .*{enum.name_of(item)}"):
+        got = fail(None)
+    assert got.result == item
+    with pytest.raises(RuntimeError, match=re.escape(message[:40])):
+        fail(True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert fail(False).result == item
+        # a successful call is silent in every mode
+        for throw in (None, True, False):
+            ok = succeed(throw)
+            assert bool(np.all(np.asarray(ok.result == enum.successful)))
+
+
+def test_throw_decayed_stick_slip_is_an_outcome():
+    # above the Hopf border the exit orbit decays to steady sliding: the cycle does not exist,
+    # which is an answer, not a failure
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ss = jf.stick_slip_cycle(_PAPER.replace(D=0.2), throw=True)
+    assert ss.result == jf.RESULTS.decayed and not bool(ss.exists)
+
+
+def test_throw_must_be_a_bool():
+    with pytest.raises(TypeError, match="throw must be True, False or None"):
+        jf.limit_cycle(_PAPER, 0.25, throw="yes")
