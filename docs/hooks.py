@@ -66,13 +66,24 @@ def _reexports(init: pathlib.Path) -> dict[str, list[str]]:
     return groups
 
 
+# Classes whose documented properties live on a private base class (shown with them).
+INHERITED = {"FitResult", "TrajectoryFit"}
+
+
+def _entry(name: str) -> str:
+    """The mkdocstrings block of one public name."""
+    if name in INHERITED:
+        return f"::: jaxfric.{name}\n    options:\n      inherited_members: true"
+    return f"::: jaxfric.{name}"
+
+
 def _api_pages() -> dict[str, tuple[str, str]]:
     """`{path: (title, markdown)}` of the API reference pages."""
     pages = {}
     groups = _reexports(PACKAGE / "__init__.py")
     for head in sorted(groups, key=lambda h: (ORDER.index(h) if h in ORDER else len(ORDER), h)):
         title = AREAS.get(head, head.strip("_").replace("_", " ").capitalize())
-        body = "\n\n".join(f"::: jaxfric.{name}" for name in sorted(groups[head], key=str.lower))
+        body = "\n\n".join(_entry(name) for name in sorted(groups[head], key=str.lower))
         pages[f"api/{head.strip('_')}.md"] = (title, f"# {title}\n\n{body}\n")
     plot_init = PACKAGE / "plot" / "__init__.py"
     if plot_init.exists():

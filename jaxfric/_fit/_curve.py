@@ -23,17 +23,14 @@ from jaxtyping import Array, ArrayLike
 from .._enum import report_failures
 from .._friction import AbstractFrictionLaw, Tabulated
 from .._oscillator import require_single
-from .._report import ResultModule
 from ._initial_guess import resolve_start
 from ._reparam import DEFAULT_BOUNDS, law_with, reparameterisation, to_natural
-from ._report import to_data, values_repr
+from ._report import FitOutcome, to_data, values_repr
 from ._statistics import (
     FIT_RESULTS,
     identifiability_message,
     IdentifiabilityWarning,
-    indistinguishable,
     linearised_covariance,
-    result_name,
     student_t_quantile,
 )
 
@@ -41,7 +38,7 @@ from ._statistics import (
 __all__ = ["FitResult", "fit_friction"]
 
 
-class FitResult(ResultModule):
+class FitResult(FitOutcome):
     r"""The result of [`jaxfric.fit_friction`][].
 
     Array fields refer to the *free* (fitted) parameters, in the order of `names`; when several
@@ -93,24 +90,6 @@ class FitResult(ResultModule):
     result: FIT_RESULTS
     steps: Array
     start_losses: Array
-
-    @property
-    def success(self) -> Array:
-        """True where the optimiser reported success for the best start."""
-        return self.result == FIT_RESULTS.successful
-
-    @property
-    def result_name(self) -> str:
-        """Name of the outcome, e.g. `"successful"` (unbatched results only)."""
-        return result_name(self.result)
-
-    @property
-    def indistinguishable(self) -> tuple[str, ...]:
-        """Names of the parameters the data cannot tell apart (empty when identifiable):
-        the large components (>= 1/4 of the largest) of `null_direction`. Unbatched only."""
-        if bool(self.identifiable):
-            return ()
-        return indistinguishable(self.names, self.null_direction)
 
     def parameter(self, name: str) -> tuple[Array, Array, Array]:
         """`(value, stderr, ci95)` of one fitted parameter by name."""

@@ -16,16 +16,13 @@ from jaxtyping import Array, ArrayLike
 from .._enum import report_failures
 from .._integrate import SaveAt, simulate
 from .._oscillator import BeltOscillator, check_state, require_single
-from .._report import ResultModule
 from ._reparam import DEFAULT_BOUNDS, reparameterisation, to_natural
-from ._report import to_data, values_repr
+from ._report import FitOutcome, to_data, values_repr
 from ._statistics import (
     FIT_RESULTS,
     identifiability_message,
     IdentifiabilityWarning,
-    indistinguishable,
     linearised_covariance,
-    result_name,
     student_t_quantile,
 )
 
@@ -33,7 +30,7 @@ from ._statistics import (
 __all__ = ["TrajectoryFit", "fit_trajectory"]
 
 
-class TrajectoryFit(ResultModule):
+class TrajectoryFit(FitOutcome):
     r"""The result of [`jaxfric.fit_trajectory`][].
 
     **Fields:**
@@ -65,23 +62,6 @@ class TrajectoryFit(ResultModule):
     condition_number: Array
     null_direction: Array
     identifiable: Array
-
-    @property
-    def success(self) -> Array:
-        """True where the optimiser reported success."""
-        return self.result == FIT_RESULTS.successful
-
-    @property
-    def result_name(self) -> str:
-        """Name of the outcome, e.g. `"successful"`."""
-        return result_name(self.result)
-
-    @property
-    def indistinguishable(self) -> tuple[str, ...]:
-        """Names of the parameters the data cannot tell apart (empty when identifiable)."""
-        if bool(self.identifiable):
-            return ()
-        return indistinguishable(self.names, self.null_direction)
 
     def summary(self) -> str:
         """A readable table of the fit."""
