@@ -1,6 +1,7 @@
-"""Batched oscillators: every public analysis of the averaging gives, for an oscillator whose
+"""Batched oscillators: every public analysis function gives, for an oscillator whose
 parameter fields are arrays, the values of `jax.vmap` over the batch (or of a Python loop over
-its elements, for the functions that return Python-level results), or raises a clear error.
+its elements, for the functions that return Python-level results), or raises a clear error
+naming the batched fields (the functions that take one parameter set).
 
 The law registry comes from `jf.all_law_types()`; the reference is always the per-element
 computation, never the batched code path itself.

@@ -462,7 +462,9 @@ def simulate(
     **Arguments:**
 
     - `osc`: the dimensionless [`jaxfric.BeltOscillator`][] (a pytree of arrays: changing only
-      parameter values does not recompile).
+      parameter values does not recompile). Batched parameter fields give one parameter set
+      per trajectory: their batch shape broadcasts with that of `y0` (the values of `jax.vmap`
+      over the parameter sets and the states).
     - `y0`: initial states, shape `(..., 2)` = `(xi, xi')`; any batch shape. The computation runs
       in `y0`'s floating dtype (float32 or float64; the oscillator is cast to it).
     - `t1`: final time (dimensionless, > `t0`).
