@@ -418,6 +418,24 @@ def batched_fields(obj: BeltOscillator | AbstractFrictionLaw) -> dict[str, tuple
     return {k: tuple(np.shape(v)) for k, v in values.items() if np.ndim(v) != 0}
 
 
+def lane_broadcast(
+    osc: BeltOscillator, shape, function: str, name: str, trailing: tuple[int, ...] = ()
+) -> tuple[int, ...]:
+    """The lane shape of an oscillator's batch and an array argument `name` whose batch shape
+    is `shape` (one parameter set per lane): their broadcast, or a `ValueError` naming the
+    batched fields (`trailing`: the argument's axes after its batch, e.g. `(2,)` for states)."""
+    try:
+        return tuple(np.broadcast_shapes(batch_shape(osc), tuple(shape)))
+    except ValueError:
+        listed = ", ".join(f"{k} (shape {v})" for k, v in batched_fields(osc).items())
+        raise ValueError(
+            f"{function}: the batched parameter(s) {listed} give one parameter set per lane "
+            f"and must broadcast with {name} (shape {tuple(shape) + trailing}); pass {name} of "
+            f"shape {batch_shape(osc) + trailing} (one per parameter set), or loop over the "
+            "parameter sets"
+        ) from None
+
+
 def lanes_of(osc: BeltOscillator, shape: tuple[int, ...]) -> BeltOscillator:
     """`osc` with every parameter leaf broadcast to `shape` and flattened to `(prod(shape),)`:
     one parameter set per lane of the integrator core (a tabulated curve is shared by all

@@ -22,9 +22,9 @@ from .._enum import EnumerationItem, report_failures, RESULTS as _RESULTS
 from .._oscillator import (
     _is_curve,
     batch_shape as _osc_batch,
-    batched_fields,
     BeltOscillator,
     check_state,
+    lane_broadcast,
     lanes_of,
 )
 from .._report import ResultModule
@@ -548,15 +548,7 @@ def simulate(
     per_lane = _osc_batch(osc) != ()
     if per_lane:
         # batched parameters: one parameter set per trajectory, broadcast with y0's batch
-        try:
-            batch_shape = tuple(np.broadcast_shapes(_osc_batch(osc), batch_shape))
-        except ValueError:
-            listed = ", ".join(f"{k} (shape {v})" for k, v in batched_fields(osc).items())
-            raise ValueError(
-                f"simulate: the batched parameter(s) {listed} give one parameter set per "
-                f"trajectory and must broadcast with the batch shape {y0.shape[:-1]} of y0; "
-                f"pass y0 of shape {_osc_batch(osc) + (2,)}, or loop over the parameter sets"
-            ) from None
+        batch_shape = lane_broadcast(osc, batch_shape, "simulate", "y0", trailing=(2,))
         y0 = jnp.broadcast_to(y0, (*batch_shape, 2))
     flat = y0.reshape(-1, 2)
     n = flat.shape[0]

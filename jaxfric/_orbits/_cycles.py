@@ -15,13 +15,19 @@ from jaxtyping import ArrayLike
 from .._checks import check_positive, check_range
 from .._deprecated import renamed_kwargs
 from .._enum import report_failures, RESULTS
-from .._oscillator import batch_shape, BeltOscillator, lane_axes, lanes_of, require_single
+from .._oscillator import (
+    batch_shape,
+    BeltOscillator,
+    lane_axes,
+    lane_broadcast,
+    lanes_of,
+    require_single,
+)
 from ._results import LimitCycle, ReturnMap
 from ._return_map import _return_map_impl, return_map
 from ._search import polish_newton, sign_changes
 from ._section import (
     default_dt as _default_dt,
-    lane_broadcast,
     max_steps_for as _max_steps,
     osc_dtype as _dtype,
     plain,

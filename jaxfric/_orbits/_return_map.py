@@ -14,12 +14,11 @@ from jaxtyping import ArrayLike
 from .._checks import is_concrete
 from .._enum import RESULTS as _RESULTS
 from .._integrate import _C_SLIP, _C_SLIP_END, _cast_osc, active_lanes, RESULTS, STOP_SECTION
-from .._oscillator import BeltOscillator
+from .._oscillator import BeltOscillator, lane_broadcast
 from ._results import ORBIT_CODES, ReturnMap
 from ._section import (
     default_dt,
     ForwardSlidingSwitch,
-    lane_broadcast,
     lane_shape,
     locate_in_step,
     max_steps_for,

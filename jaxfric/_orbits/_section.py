@@ -53,7 +53,7 @@ from .._integrate import (
     STOP_SECTION,
 )
 from .._integrate._tableau import _OLD_SOLVER_NAMES
-from .._oscillator import batch_shape, batched_fields
+from .._oscillator import batch_shape
 
 
 # ----------------------------------------------------------------------------- solvers
@@ -93,20 +93,6 @@ def lane_shape(osc, *xs):
     """The broadcast shape of the oscillator's batch and the arrays `xs` (a tabulated curve is
     one law shared by every lane, not a batch)."""
     return jnp.broadcast_shapes(batch_shape(osc), *[jnp.shape(x) for x in xs])
-
-
-def lane_broadcast(osc, shape, function, name):
-    """The lane shape of a batched oscillator with an array argument `name` of `shape`: their
-    broadcast, or a `ValueError` naming the batched fields."""
-    try:
-        return tuple(np.broadcast_shapes(batch_shape(osc), tuple(shape)))
-    except ValueError:
-        listed = ", ".join(f"{k} (shape {v})" for k, v in batched_fields(osc).items())
-        raise ValueError(
-            f"{function}: the batched parameter(s) {listed} give one parameter set per lane "
-            f"and must broadcast with {name} (shape {tuple(shape)}); pass {name} of a "
-            "broadcasting shape, or loop over the parameter sets"
-        ) from None
 
 
 def plain(osc):
