@@ -8,6 +8,10 @@ computation, never the batched code path itself.
 """
 
 import json
+import os
+import subprocess
+import sys
+import textwrap
 
 import equinox as eqx
 import jax
@@ -339,3 +343,32 @@ def test_single_parameter_set_functions_raise(law_type):
         want = [f[4:] for f in fields[2:]] if name == "fit_friction" else fields
         assert all(f"{f} (shape (3,))" in msg for f in want), msg
         assert "loop" in msg or "once per" in msg, msg
+
+
+@pytest.mark.slow
+def test_simulate_batched_parameters_on_two_devices():
+    # the parameter sets are sharded with their trajectories (a tabulated curve is replicated)
+    code = textwrap.dedent(
+        """
+        import jax, numpy as np, jax.numpy as jnp
+        jax.config.update("jax_enable_x64", True)
+        import jaxfric as jf
+        assert len(jax.devices()) == 2
+        paper = jf.BeltOscillator.paper_example(D=0.03)
+        w = jnp.linspace(0.0, 3.0, 21)
+        for law in (paper.law.replace(alpha=jnp.linspace(3.0, 4.0, 5)), jf.Tabulated(w, paper.law(w))):
+            osc = jf.BeltOscillator(D=jnp.linspace(0.01, 0.05, 5), V0=paper.V0, law=law)
+            y0 = jnp.stack([jnp.linspace(-0.5, 0.8, 5), jnp.zeros(5)], -1)
+            one = jf.simulate(osc, y0, 15.0, devices=jax.local_devices()[:1], throw=False)
+            two = jf.simulate(osc, y0, 15.0, devices=jax.local_devices(), chunk_size=4, throw=False)
+            np.testing.assert_allclose(np.asarray(one.y1), np.asarray(two.y1), rtol=1e-13, atol=1e-13)
+            np.testing.assert_array_equal(np.asarray(one.n_sticks), np.asarray(two.n_sticks))
+        print("OK")
+        """
+    )
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    r = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "OK" in r.stdout
