@@ -46,9 +46,8 @@ for D, color in zip(D_values, colors):
     for c in av.cycles if D != D_star else ():  # at the border itself A = 0 is a double root
         a2 = float(c.amplitude)
         ax.plot(a2, 0.0, "o", mfc="white" if not bool(c.stable) else color, mec=color, ms=7)
-        line += (
-            f", cycle A2 = {a2:.5g} ({'stable' if bool(c.stable) else 'unstable'}, {jf.CYCLE_VALIDITY.name_of(c.validity)})"
-        )
+        kind = "stable" if bool(c.stable) else "unstable"
+        line += f", cycle A2 = {a2:.5g} ({kind}, {jf.CYCLE_VALIDITY.name_of(c.validity)})"
     print(line + f"; max |closed - quadrature| on A <= V0: {err:.1e}")
 ax.plot(0, 0, "ko", ms=5)
 ax.axhline(0.0, color="0.5", lw=0.6)

@@ -251,7 +251,11 @@ class CYCLE_VALIDITY(eqx.Enumeration, metaclass=_Meta):  # pyright: ignore
 _entries_doc(CYCLE_VALIDITY)
 
 # The strings `AveragedCycle.validity` returned before it became an item (until 0.3).
-_OLD_VALIDITY = {"valid": "valid", "touches stick": "touches_stick", "outside": "outside_stick_slip"}
+_OLD_VALIDITY = {
+    "valid": "valid",
+    "touches stick": "touches_stick",
+    "outside": "outside_stick_slip",
+}
 
 
 class LegacyValidity(EnumerationItem):
