@@ -20,18 +20,17 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, ArrayLike
 
+from .._enum import report_failures
 from .._friction import AbstractFrictionLaw, Tabulated
-from .._report import ResultModule
+from .._oscillator import require_single
 from ._initial_guess import resolve_start
 from ._reparam import DEFAULT_BOUNDS, law_with, reparameterisation, to_natural
-from ._report import to_data, values_repr
+from ._report import FitOutcome, to_data, values_repr
 from ._statistics import (
     FIT_RESULTS,
     identifiability_message,
     IdentifiabilityWarning,
-    indistinguishable,
     linearised_covariance,
-    result_name,
     student_t_quantile,
 )
 
@@ -39,7 +38,7 @@ from ._statistics import (
 __all__ = ["FitResult", "fit_friction"]
 
 
-class FitResult(ResultModule):
+class FitResult(FitOutcome):
     r"""The result of [`jaxfric.fit_friction`][].
 
     Array fields refer to the *free* (fitted) parameters, in the order of `names`; when several
@@ -91,24 +90,6 @@ class FitResult(ResultModule):
     result: FIT_RESULTS
     steps: Array
     start_losses: Array
-
-    @property
-    def success(self) -> Array:
-        """True where the optimiser reported success for the best start."""
-        return self.result == FIT_RESULTS.successful
-
-    @property
-    def result_name(self) -> str:
-        """Name of the outcome, e.g. `"successful"` (unbatched results only)."""
-        return result_name(self.result)
-
-    @property
-    def indistinguishable(self) -> tuple[str, ...]:
-        """Names of the parameters the data cannot tell apart (empty when identifiable):
-        the large components (>= 1/4 of the largest) of `null_direction`. Unbatched only."""
-        if bool(self.identifiable):
-            return ()
-        return indistinguishable(self.names, self.null_direction)
 
     def parameter(self, name: str) -> tuple[Array, Array, Array]:
         """`(value, stderr, ci95)` of one fitted parameter by name."""
@@ -350,6 +331,7 @@ def fit_friction(
     max_steps: int = 256,
     cond_threshold: float = 1e4,
     warn: bool = True,
+    throw: bool | None = None,
 ) -> FitResult:
     r"""Fit a friction law $\mu(w;\theta)$ to measured points $(w_i, \mu_i)$.
 
@@ -395,6 +377,10 @@ def fit_friction(
       column-normalised Jacobian (rank deficiency counts as infinite condition number).
     - `warn`: emit the `IdentifiabilityWarning` (the `identifiable` field is set regardless).
 
+    - `throw`: as in [`jaxfric.simulate`][]: `True` raises a `RuntimeError` (with the
+      outcome's message) when a fit did not succeed, `False` never; default `None`: a
+      `RuntimeWarning` then. The outcome stays in `result` either way.
+
     **Returns:** a [`jaxfric.FitResult`][].
 
     !!! example
@@ -405,6 +391,13 @@ def fit_friction(
         fit.law, fit.stderr, fit.ci95
         ```
     """
+    require_single(
+        law,
+        "fit_friction",
+        name="law",
+        hint="it is the starting point of one fit; pass several data sets as mu of shape "
+        "(..., len(w)) for one fit each, or loop over the starting laws",
+    )
     _check_data(w, mu, weights)
     law0 = resolve_start(
         law, np.asarray(w, dtype=float), np.asarray(mu, dtype=float).reshape(-1, np.shape(w)[0])[0]
@@ -499,7 +492,9 @@ def fit_friction(
         )
     if warn:
         _maybe_warn(out)
-    return out
+    return report_failures(
+        "fit_friction", out.result, throw, out, what="fit(s)", field="FitResult.result"
+    )
 
 
 def _maybe_warn(fit: FitResult) -> None:

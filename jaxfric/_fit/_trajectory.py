@@ -13,18 +13,16 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, ArrayLike
 
+from .._enum import report_failures
 from .._integrate import SaveAt, simulate
-from .._oscillator import BeltOscillator, check_state
-from .._report import ResultModule
+from .._oscillator import BeltOscillator, check_state, require_single
 from ._reparam import DEFAULT_BOUNDS, reparameterisation, to_natural
-from ._report import to_data, values_repr
+from ._report import FitOutcome, to_data, values_repr
 from ._statistics import (
     FIT_RESULTS,
     identifiability_message,
     IdentifiabilityWarning,
-    indistinguishable,
     linearised_covariance,
-    result_name,
     student_t_quantile,
 )
 
@@ -32,7 +30,7 @@ from ._statistics import (
 __all__ = ["TrajectoryFit", "fit_trajectory"]
 
 
-class TrajectoryFit(ResultModule):
+class TrajectoryFit(FitOutcome):
     r"""The result of [`jaxfric.fit_trajectory`][].
 
     **Fields:**
@@ -64,23 +62,6 @@ class TrajectoryFit(ResultModule):
     condition_number: Array
     null_direction: Array
     identifiable: Array
-
-    @property
-    def success(self) -> Array:
-        """True where the optimiser reported success."""
-        return self.result == FIT_RESULTS.successful
-
-    @property
-    def result_name(self) -> str:
-        """Name of the outcome, e.g. `"successful"`."""
-        return result_name(self.result)
-
-    @property
-    def indistinguishable(self) -> tuple[str, ...]:
-        """Names of the parameters the data cannot tell apart (empty when identifiable)."""
-        if bool(self.identifiable):
-            return ()
-        return indistinguishable(self.names, self.null_direction)
 
     def summary(self) -> str:
         """A readable table of the fit."""
@@ -234,6 +215,7 @@ def fit_trajectory(
     max_steps: int = 100,
     cond_threshold: float = 1e6,
     warn: bool = True,
+    throw: bool | None = None,
 ) -> TrajectoryFit:
     r"""Recover friction-law parameters (and optionally `D`, `V0`) from a recorded motion.
 
@@ -271,8 +253,18 @@ def fit_trajectory(
     - `warn`: emit an [`jaxfric.IdentifiabilityWarning`][] naming the parameters the data
       cannot tell apart (the `identifiable` field is set regardless).
 
+    - `throw`: as in [`jaxfric.simulate`][]: `True` raises a `RuntimeError` (with the
+      outcome's message) when the fit did not succeed, `False` never; default `None`: a
+      `RuntimeWarning` then. The outcome stays in `result` either way.
+
     **Returns:** a [`jaxfric.TrajectoryFit`][].
     """
+    require_single(
+        osc0,
+        "fit_trajectory",
+        name="osc0",
+        hint="loop over the parameter sets (one fit per parameter set)",
+    )
     ts = np.asarray(ts, dtype=float)
     xi = np.asarray(xi, dtype=float)
     if ts.ndim != 1 or xi.shape != ts.shape:
@@ -373,4 +365,6 @@ def fit_trajectory(
             IdentifiabilityWarning,
             stacklevel=2,
         )
-    return out
+    return report_failures(
+        "fit_trajectory", out.result, throw, out, what="fit(s)", field="TrajectoryFit.result"
+    )

@@ -14,7 +14,7 @@ from jaxtyping import ArrayLike
 from .._checks import is_concrete
 from .._enum import RESULTS as _RESULTS
 from .._integrate import _C_SLIP, _C_SLIP_END, _cast_osc, active_lanes, RESULTS, STOP_SECTION
-from .._oscillator import BeltOscillator
+from .._oscillator import BeltOscillator, lane_broadcast
 from ._results import ORBIT_CODES, ReturnMap
 from ._section import (
     default_dt,
@@ -148,6 +148,7 @@ def return_map(
     A = jnp.asarray(amplitudes)
     if not jnp.issubdtype(A.dtype, jnp.floating):
         A = A.astype(osc_dtype(osc))
+    lane_broadcast(osc, A.shape, "return_map", "amplitudes")
     if is_concrete(A) and A.size and not np.all(np.asarray(A) > 0):
         raise ValueError("amplitudes must be > 0 (section amplitude A = xi - xi_S)")
     dt = default_dt(dt, solver)
