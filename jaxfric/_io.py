@@ -258,6 +258,7 @@ def bifurcation_dataset(bd, osc=None, **prov):
         parameter=p,
         linear_border=_f(bd.linear_border),
         folds=json.dumps([[_f(x) for x in b.folds] for b in bd.branches]),
+        fold_amplitudes=json.dumps([[_f(x) for x in b.fold_amplitudes] for b in bd.branches]),
     )
     return ds
 
