@@ -97,7 +97,9 @@ class AbstractFrictionLaw(eqx.Module):
             return
         w_max = float(np.asarray(w_max))
         w = np.linspace(0.0, w_max, n)
-        mu = np.asarray(self(jnp.asarray(w, dtype=self._dtype())))
+        # numpy leaves: weakly and strongly typed laws share one compiled evaluation
+        law = jax.tree.map(lambda x: np.asarray(x) if eqx.is_array(x) else x, self)
+        mu = np.asarray(_law_values(law, np.asarray(w, dtype=self._dtype())))
         if not np.all(np.isfinite(mu)):
             bad = w[~np.isfinite(mu)][0]
             raise ValueError(f"{name}: friction coefficient is not finite at w = {bad:g}")
@@ -121,6 +123,12 @@ class AbstractFrictionLaw(eqx.Module):
 
         body = ", ".join(f"{k}={fmt(v)}" for k, v in self.parameters().items())
         return f"{type(self).__name__}({body})"
+
+
+@eqx.filter_jit
+def _law_values(law, w):
+    """`law(w)` in one compiled kernel per law type (eagerly, every operation compiles)."""
+    return law(w)
 
 
 def _check_params(cls_name: str, **params) -> None:

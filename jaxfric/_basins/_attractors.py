@@ -144,12 +144,34 @@ def _section_jit(osc, xi, v, dt, t_cap, stop_section, stop_reverse):
 def _plain(osc):
     """The oscillator without physical scales and with strongly typed parameters of one dtype
     (neither enters the dynamics; so one compiled kernel serves every oscillator of a law
-    type, with or without scales, built from ints or floats)."""
+    type, with or without scales, built from ints or floats). The leaves are numpy arrays
+    (an eager cast would compile a kernel per leaf type); the kernels transfer them."""
     dtype = jnp.result_type(osc.D)
-    law = jax.tree.map(lambda x: jnp.array(x, dtype=dtype), osc.law)
+    law = jax.tree.map(lambda x: np.asarray(x, dtype=dtype), osc.law)
     return BeltOscillator(
-        D=jnp.array(osc.D, dtype=dtype), V0=jnp.array(osc.V0, dtype=dtype), law=law
+        D=np.asarray(osc.D, dtype=dtype), V0=np.asarray(osc.V0, dtype=dtype), law=law
     )
+
+
+@eqx.filter_jit
+def _constants_jit(osc):
+    st = osc.linear_stability()
+    return osc.steady_state(), osc.mu_static, osc.stick_exit_state()[0], st.extended_damping
+
+
+_CONSTANTS_LAST = (None, None)  # the last oscillator `osc_constants` saw and its values
+
+
+def osc_constants(osc) -> dict:
+    """`xs` (steady state), `mu0` (static friction), `x_exit` (stick-exit position) and `k1`
+    (extended damping) of a scalar oscillator as Python floats, from one compiled kernel per
+    law type (the same operations as the oscillator's methods; evaluated eagerly they would
+    compile one kernel per operation)."""
+    global _CONSTANTS_LAST
+    if _CONSTANTS_LAST[0] is not osc:
+        vals = _constants_jit(_plain(osc))
+        _CONSTANTS_LAST = (osc, dict(zip(("xs", "mu0", "x_exit", "k1"), map(float, vals))))
+    return _CONSTANTS_LAST[1]
 
 
 _PLAIN_LAST = (None, None)  # the last oscillator `_run` saw and its `_plain` form
@@ -200,7 +222,7 @@ def return_map_numeric(osc, amplitudes, *, dt=0.05, t_cap=200.0):
     status (1 returned, 2 the orbit reaches the stick line first, 3 no return before `t_cap`).
     """
     A = np.atleast_1d(np.asarray(amplitudes, dtype=float))
-    xs = float(osc.steady_state())
+    xs = osc_constants(osc)["xs"]
     r = _run(osc, xs + A, np.zeros_like(A), dt=dt, t_cap=t_cap)
     st = np.where(r["status"] == _STUCK, _REVERSED, r["status"])
     ret = st == _SECTION
@@ -265,17 +287,17 @@ class Attractors(ResultModule):
         il = np.full(MAX_CYCLES + 1, _CONTINUE, np.int32)
         il[: nb + 1] = self.interval_labels
         return Tables(
-            dt=jnp.asarray(self.dt, dtype),
-            t_max=jnp.asarray(self.max_time, dtype),
-            r_max=jnp.asarray(1e8, dtype),
-            fp_stable=jnp.asarray(self.steady_stable),
-            fp_tol=jnp.asarray(self.fp_tol, dtype),
-            a_stick=jnp.asarray(self.a_stick, dtype),
-            bounds=jnp.asarray(b, dtype),
-            interval_labels=jnp.asarray(il),
-            cycle_labels=jnp.asarray(cl),
-            cycle_tol=jnp.asarray(ct, dtype),
-            stick_label=jnp.asarray(self.stick_slip.fate, jnp.int32),
+            dt=np.asarray(self.dt, dtype),
+            t_max=np.asarray(self.max_time, dtype),
+            r_max=np.asarray(1e8, dtype),
+            fp_stable=np.asarray(self.steady_stable),
+            fp_tol=np.asarray(self.fp_tol, dtype),
+            a_stick=np.asarray(self.a_stick, dtype),
+            bounds=np.asarray(b, dtype),
+            interval_labels=np.asarray(il),
+            cycle_labels=np.asarray(cl),
+            cycle_tol=np.asarray(ct, dtype),
+            stick_label=np.asarray(self.stick_slip.fate, jnp.int32),
         )
 
 
@@ -390,11 +412,9 @@ def find_attractors(
 
 def _find_attractors(osc, method, dt, max_time, n_scan, cycles, cycle_search):
     dtype = jnp.result_type(osc.D)
-    xs = float(osc.steady_state())
+    const = osc_constants(osc)
+    xs, x_exit, k1 = const["xs"], const["x_exit"], const["k1"]
     V0 = float(osc.V0)
-    x_exit = float(osc.stick_exit_state()[0])
-    st = osc.linear_stability()
-    k1 = float(st.extended_damping)
     fp_stable = bool(k1 > 0)
     a_big = 2.0 * (V0 + abs(x_exit - xs)) + 1.0
     a_stick, _ = _find_a_stick(osc, dt, a_big)

@@ -42,7 +42,7 @@ from .._deprecated import renamed_kwargs, warn_deprecated
 from .._integrate import _plain_osc, DEFAULT_CHUNK_SIZE, resolve_devices
 from .._report import ResultModule
 from . import _checkpoint
-from ._attractors import Attractors, find_attractors
+from ._attractors import Attractors, find_attractors, osc_constants
 from ._classify import label_states
 from ._codes import label_name, STEADY_SLIDING, UNRESOLVED
 
@@ -227,8 +227,8 @@ def _osc_description(osc) -> dict:
         "V0": float(osc.V0),
         "law": type(law).__name__,
         "law_parameters": {k: np.asarray(v).tolist() for k, v in law.parameters().items()},
-        "steady_state": float(osc.steady_state()),
-        "mu_static": float(osc.mu_static),
+        "steady_state": osc_constants(osc)["xs"],
+        "mu_static": osc_constants(osc)["mu0"],
         "scales": None
         if osc.scales is None
         else {k: float(getattr(osc.scales, k)) for k in ("m", "c", "d", "N", "v0")},
@@ -596,7 +596,7 @@ def basins(
     labels = np.full(spec.n, -128, np.int8)
     computed, loaded, iters = [], [], 0
     dtype = jnp.result_type(osc.D)
-    xs = float(osc.steady_state())
+    xs = osc_constants(osc)["xs"]
     t_label = 0.0
     posc = _plain_osc(osc, dtype)  # one labeller for every oscillator of a law type
     for i in mine:
