@@ -38,7 +38,7 @@ from ._common import (
     unflatten,
 )
 from ._cubic import friction_planes, FrictionPlanes, K_from_k
-from ._cycles import _solve_amplitudes, _stick_slip_radius, _validity_code
+from ._cycles import _brackets, _NEWTON_STEPS, _polish, _stick_slip_radius, _validity_code
 from ._hopf import extended_damping as _K1
 
 
@@ -67,12 +67,28 @@ def _kind_code(K1):
 
 def _map_point(osc, bounds, method, n_nodes, n_terms, n_scan, n_max, relative):
     """The cycles and the steady-state type of one oscillator (traceable); `relative` are the
-    static values of `bounds`."""
+    static values of `bounds`. Newton takes at most `_FIRST_STEPS` here; `done` is False
+    where a root needs more (`_map_retry` then redoes it with the full `_NEWTON_STEPS`)."""
     lo_rel, hi_rel = bounds
-    roots, slopes, found, _ = _solve_amplitudes(
-        osc, lo_rel * osc.V0, hi_rel * osc.V0, method, n_nodes, n_terms, n_scan, n_max, relative
-    )
-    return roots, slopes, found, _K1(osc), osc.V0, _stick_slip_radius(osc)
+    lo, hi = lo_rel * osc.V0, hi_rel * osc.V0
+    a, b, found, _ = _brackets(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, relative)
+    roots, slopes, done = _polish(osc, a, b, found, hi, method, n_nodes, n_terms, _FIRST_STEPS)
+    out = (roots, slopes, found, _K1(osc), osc.V0, _stick_slip_radius(osc))
+    return out, (a, b, jnp.all(done))
+
+
+def _map_retry(point, bounds, method, n_nodes, n_terms):
+    """The Newton polish of `_solve_amplitudes` (all `_NEWTON_STEPS`) for one point."""
+    osc, a, b, found = point
+    hi = bounds[1] * osc.V0
+    roots, slopes, _ = _polish(osc, a, b, found, hi, method, n_nodes, n_terms, _NEWTON_STEPS)
+    return roots, slopes
+
+
+# Newton steps of the first pass of a map: most roots converge in 2-4 steps, a few (at the
+# quadrature's steep drop just above V0) take all 64; the batched loop runs as long as its
+# slowest lane, so those few are redone on their own
+_FIRST_STEPS = 4
 
 
 def _on_grid(osc, updates, grid_shape, lo_rel, hi_rel, method, n_nodes, n_terms, n_scan, n_max):
@@ -92,9 +108,21 @@ def _on_grid(osc, updates, grid_shape, lo_rel, hi_rel, method, n_nodes, n_terms,
         flat = replace(flat, name, jnp.broadcast_to(values, shape).reshape(-1))
     dtype = dtype_of(osc)
     bounds = (jnp.asarray(lo_rel, dtype), jnp.asarray(hi_rel, dtype))
-    cost = int(n_scan) * (3 * int(n_nodes) if method in ("quadrature", "sliding") else 1)
+    # widest intermediate of a point: the scan, `n_nodes` per point for "sliding"; for the
+    # quadrature two Gauss pieces on the crossing side (about half the scan, the other half
+    # is the closed form or one trapezoid)
+    cost = int(n_scan) * (int(n_nodes) if method in ("quadrature", "sliding") else 1)
     statics = (method, int(n_nodes), n_terms, int(n_scan), int(n_max), (lo_rel, hi_rel))
-    out = map_points(_map_point, flat, bounds, statics, cost=cost)
+    out, (a, b, done) = map_points(_map_point, flat, bounds, statics, cost=cost)
+    redo = np.flatnonzero(~np.asarray(done))
+    if redo.size:
+        roots, slopes, found = (np.array(x) for x in out[:3])
+        sub = jax.tree.map(lambda x: np.asarray(x)[redo], (flat, a, b, found))
+        r, s = map_points(
+            _map_retry, sub, bounds, (method, int(n_nodes), n_terms), cost=3 * int(n_nodes)
+        )
+        roots[redo], slopes[redo] = np.asarray(r), np.asarray(s)
+        out = (jnp.asarray(roots), jnp.asarray(slopes), *out[2:])
     return unflatten(out, shape)
 
 
