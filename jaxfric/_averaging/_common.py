@@ -164,12 +164,14 @@ def map_points(fn, batched, shared=None, statics=(), *, cost=1):
         )
         for i in range(n_chunks)
     ]
+    if concrete and (n_chunks > 1 or pad):
+        # joined and cut on the host, then one transfer per leaf (`jnp.asarray` of a numpy
+        # array, or a slice of a JAX array, compiles one kernel per new shape)
+        return jax.tree.map(
+            lambda *xs: jax.device_put(np.concatenate([np.asarray(x) for x in xs])[:n]), *outs
+        )
     if n_chunks == 1:
         out = outs[0]
-    elif concrete:
-        out = jax.tree.map(
-            lambda *xs: jnp.asarray(np.concatenate([np.asarray(x) for x in xs])), *outs
-        )
     else:
         out = jax.tree.map(lambda *xs: jnp.concatenate(xs), *outs)
     return jax.tree.map(lambda x: x[:n], out) if pad else out

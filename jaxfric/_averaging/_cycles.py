@@ -73,25 +73,10 @@ def _solve_amplitudes(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, rela
     which side of $V_0$ every scan point lies, so the quadrature evaluates only the formula of
     that side there (the same values as evaluating both and selecting one).
     """
-    a, b, found, count = _brackets(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, relative)
-    roots, slopes, _ = _polish(osc, a, b, found, hi, method, n_nodes, n_terms, _NEWTON_STEPS)
-    return roots, slopes, found, count
-
-
-_NEWTON_STEPS = 64
-
-
-def _h(osc, method, n_nodes, n_terms):
-    return lambda a: _rate_scalar(osc, a, method, n_nodes, n_terms) / a
-
-
-def _brackets(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, relative=None):
-    """The sign-change scan and 12 bisections of `_solve_amplitudes`: brackets `(a, b)` of
-    the first `n_max` roots, which of them exist, and the number of sign changes."""
     dtype = dtype_of(osc)
     lo = jnp.asarray(lo, dtype)
     hi = jnp.asarray(hi, dtype)
-    h = _h(osc, method, n_nodes, n_terms)
+    h = lambda a: _rate_scalar(osc, a, method, n_nodes, n_terms) / a
     grid = lo + (hi - lo) * jnp.linspace(0.0, 1.0, n_scan, dtype=dtype)
     if relative is not None and method == "quadrature":
         rel = relative[0] + (relative[1] - relative[0]) * np.linspace(0.0, 1.0, n_scan)
@@ -124,19 +109,9 @@ def _brackets(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, relative=Non
         return jnp.where(left, m, a), jnp.where(left, b, m), jnp.where(left, fm, fa)
 
     a, b, _ = jax.lax.fori_loop(0, 12, bisect, (a0, b0, fa))
-    return a, b, found, count
-
-
-def _polish(osc, a, b, found, hi, method, n_nodes, n_terms, max_steps):
-    """Newton polish of the brackets `(a, b)` (the midpoint where Newton does not succeed
-    within `_NEWTON_STEPS`), and g'(root). With fewer `max_steps`, `done` tells which lanes
-    already have that result (a lane that succeeds in `max_steps` steps takes the same
-    iterations with more)."""
-    h = _h(osc, method, n_nodes, n_terms)
-    hi = jnp.asarray(hi, dtype_of(osc))
 
     def polish(a, b, real):
-        # a bracket that holds no sign change (its root is discarded) gets the problem
+        # a bracket without a sign change (its root is discarded) gets the problem
         # y - y0 = 0, solved at once: the batched Newton loop runs as long as its slowest
         # lane, and the other lanes' iterations do not change
         mid = (a + b) / 2
@@ -145,19 +120,19 @@ def _polish(osc, a, b, found, hi, method, n_nodes, n_terms, max_steps):
             optx.Newton(rtol=1e-13, atol=1e-15),
             mid,
             options=dict(lower=a, upper=b),
-            max_steps=max_steps,
+            max_steps=64,
             throw=False,
         )
         ok = sol.result == optx.RESULTS.successful
-        return jnp.where(ok, sol.value, mid), ok | ~real | (max_steps >= _NEWTON_STEPS)
+        return jnp.where(ok, sol.value, mid)
 
-    roots, done = jax.vmap(polish)(a, b, found)
+    roots = jax.vmap(polish)(a, b, found)
     roots = jnp.where(found, roots, jnp.nan)
     slopes = jax.vmap(jax.grad(lambda a: _rate_scalar(osc, a, method, n_nodes, n_terms)))(
         jnp.where(found, roots, hi)
     )
     slopes = jnp.where(found, slopes, jnp.nan)
-    return roots, slopes, done
+    return roots, slopes, found, count
 
 
 class AveragedCycle(ResultModule):

@@ -38,7 +38,7 @@ from ._common import (
     unflatten,
 )
 from ._cubic import friction_planes, FrictionPlanes, K_from_k
-from ._cycles import _brackets, _NEWTON_STEPS, _polish, _stick_slip_radius, _validity_code
+from ._cycles import _solve_amplitudes, _stick_slip_radius, _validity_code
 from ._hopf import extended_damping as _K1
 
 
@@ -67,28 +67,12 @@ def _kind_code(K1):
 
 def _map_point(osc, bounds, method, n_nodes, n_terms, n_scan, n_max, relative):
     """The cycles and the steady-state type of one oscillator (traceable); `relative` are the
-    static values of `bounds`. Newton takes at most `_FIRST_STEPS` here; `done` is False
-    where a root needs more (`_map_retry` then redoes it with the full `_NEWTON_STEPS`)."""
+    static values of `bounds`."""
     lo_rel, hi_rel = bounds
-    lo, hi = lo_rel * osc.V0, hi_rel * osc.V0
-    a, b, found, _ = _brackets(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, relative)
-    roots, slopes, done = _polish(osc, a, b, found, hi, method, n_nodes, n_terms, _FIRST_STEPS)
-    out = (roots, slopes, found, _K1(osc), osc.V0, _stick_slip_radius(osc))
-    return out, (a, b, jnp.all(done))
-
-
-def _map_retry(point, bounds, method, n_nodes, n_terms):
-    """The Newton polish of `_solve_amplitudes` (all `_NEWTON_STEPS`) for one point."""
-    osc, a, b, found = point
-    hi = bounds[1] * osc.V0
-    roots, slopes, _ = _polish(osc, a, b, found, hi, method, n_nodes, n_terms, _NEWTON_STEPS)
-    return roots, slopes
-
-
-# Newton steps of the first pass of a map: most roots converge in 2-4 steps, a few (at the
-# quadrature's steep drop just above V0) take all 64; the batched loop runs as long as its
-# slowest lane, so those few are redone on their own
-_FIRST_STEPS = 4
+    roots, slopes, found, _ = _solve_amplitudes(
+        osc, lo_rel * osc.V0, hi_rel * osc.V0, method, n_nodes, n_terms, n_scan, n_max, relative
+    )
+    return roots, slopes, found, _K1(osc), osc.V0, _stick_slip_radius(osc)
 
 
 def _on_grid(osc, updates, grid_shape, lo_rel, hi_rel, method, n_nodes, n_terms, n_scan, n_max):
@@ -108,21 +92,11 @@ def _on_grid(osc, updates, grid_shape, lo_rel, hi_rel, method, n_nodes, n_terms,
         flat = replace(flat, name, jnp.broadcast_to(values, shape).reshape(-1))
     dtype = dtype_of(osc)
     bounds = (jnp.asarray(lo_rel, dtype), jnp.asarray(hi_rel, dtype))
-    # widest intermediate of a point: the scan, `n_nodes` per point for "sliding"; for the
-    # quadrature two Gauss pieces on the crossing side (about half the scan, the other half
-    # is the closed form or one trapezoid)
-    cost = int(n_scan) * (int(n_nodes) if method in ("quadrature", "sliding") else 1)
+    # (the chunk size changes results: the order of sums in the last bit, and through it the
+    # few roots Newton barely resolves, at the quadrature's steep drop above V0)
+    cost = int(n_scan) * (3 * int(n_nodes) if method in ("quadrature", "sliding") else 1)
     statics = (method, int(n_nodes), n_terms, int(n_scan), int(n_max), (lo_rel, hi_rel))
-    out, (a, b, done) = map_points(_map_point, flat, bounds, statics, cost=cost)
-    redo = np.flatnonzero(~np.asarray(done))
-    if redo.size:
-        roots, slopes, found = (np.array(x) for x in out[:3])
-        sub = jax.tree.map(lambda x: np.asarray(x)[redo], (flat, a, b, found))
-        r, s = map_points(
-            _map_retry, sub, bounds, (method, int(n_nodes), n_terms), cost=3 * int(n_nodes)
-        )
-        roots[redo], slopes[redo] = np.asarray(r), np.asarray(s)
-        out = (jnp.asarray(roots), jnp.asarray(slopes), *out[2:])
+    out = map_points(_map_point, flat, bounds, statics, cost=cost)
     return unflatten(out, shape)
 
 
@@ -245,8 +219,14 @@ def averaged_bifurcation_diagram(
         osc, {name: values}, values.shape, lo, hi, method, n_nodes, n_terms, n_scan, max_cycles
     )
     return AveragedBifurcationDiagram(
-        parameter=name,
-        values=values,
+        parameter=name, values=values, **_diagram_fields(roots, slopes, found, K1, V0, R)
+    )
+
+
+@jax.jit
+def _diagram_fields(roots, slopes, found, K1, V0, R):
+    """The fields of an `AveragedBifurcationDiagram` (one compiled kernel, not one per op)."""
+    return dict(
         amplitudes=roots,
         stable=found & (slopes < 0),
         valid=found & (roots < V0[..., None]),
@@ -333,10 +313,14 @@ def stability_map(
         osc, {xn: X, yn: Y}, X.shape, lo, hi, method, n_nodes, None, n_scan, 1
     )
     return StabilityMap(
-        x_name=xn,
-        y_name=yn,
-        x=xv,
-        y=yv,
+        x_name=xn, y_name=yn, x=xv, y=yv, **_map_fields(roots, slopes, found, K1, V0)
+    )
+
+
+@jax.jit
+def _map_fields(roots, slopes, found, K1, V0):
+    """The fields of a `StabilityMap` (one compiled kernel, not one per op)."""
+    return dict(
         extended_damping=K1,
         cycle_amplitude=roots[..., 0],
         cycle_stable=found[..., 0] & (slopes[..., 0] < 0),

@@ -139,8 +139,8 @@ def continue_cycles(
         val, jac, mult, aux = _G_and_jac(
             posc,
             name,
-            jnp.asarray(x[0] * scale, dtype),
-            jnp.asarray(x[1], dtype),
+            _put(x[0] * scale, dtype),
+            _put(x[1], dtype),
             dt_a,
             ms_a,
             solver,
@@ -276,7 +276,8 @@ def continue_cycles(
             hopf = float(zh[0] * scale)
             val, jac, mult, aux = evaluate(zh)
             record(zh, val, mult, aux)
-    arr = lambda key, dt_=None: jnp.asarray(np.array([q[key] for q in pts]), dt_)  # noqa: E731
+    # built in numpy and transferred (an eager jnp operation compiles per new branch length)
+    arr = lambda key, dt_=None: _put(np.array([q[key] for q in pts]), dt_)  # noqa: E731
     mult = arr("mult", dtype)
     return CycleBranch(
         parameter_name=name,
@@ -286,21 +287,26 @@ def continue_cycles(
         velocity_max=arr("vmax", dtype),
         period=arr("period", dtype),
         multiplier=mult,
-        stable=jnp.abs(mult) < 1,
+        stable=_put(np.abs(np.asarray(mult)) < 1),
         touches_stick=arr("touched"),
-        hopf=jnp.asarray(hopf, dtype),
+        hopf=_put(hopf, dtype),
         folds=tuple(folds),
-        grazing=jnp.asarray(grazing, dtype),
-        grazing_amplitude=jnp.asarray(grazing_A, dtype),
+        grazing=_put(grazing, dtype),
+        grazing_amplitude=_put(grazing_A, dtype),
         stop_reason=reason,
     )
+
+
+def _put(x, dtype=None):
+    """`jnp.asarray(x, dtype)` of host values without compiling (a device transfer)."""
+    return jax.device_put(np.asarray(x, dtype))
 
 
 def _join(backward: CycleBranch, forward: CycleBranch) -> CycleBranch:
     """One branch from two continuations started at the same point in opposite directions."""
 
     def cat(a, b):
-        return jnp.concatenate([jnp.flip(a)[:-1], b])
+        return _put(np.concatenate([np.flip(np.asarray(a))[:-1], np.asarray(b)]))
 
     def first(a, b):
         return a if np.isfinite(float(a)) else b

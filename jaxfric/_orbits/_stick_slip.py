@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+import math
+
 import equinox as eqx
+import jax
 import jax.lax as lax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import ArrayLike
 
+from .._checks import is_concrete
 from .._enum import RESULTS
+from .._friction import Tabulated
 from .._integrate import (
     _C_NONFINITE,
     _C_REVERSE,
@@ -175,6 +181,24 @@ def _stick_slip_impl(osc, dt, max_steps, solver):
 
 
 _stick_slip_jit = eqx.filter_jit(_stick_slip_impl)
+_LANE_BUCKET = 16
+
+
+def _stick_slip_lanes(posc, dt, max_steps, solver):
+    """`_stick_slip_jit` of a plain oscillator on a power of two of lanes (at least 16, a
+    scalar oscillator is one lane; padded with copies of the last): every batch up to 16
+    shares one compilation. Each lane's result depends on that lane only."""
+    leaves, treedef = jax.tree.flatten(posc)
+    if isinstance(posc.law, Tabulated) or not all(is_concrete(x) for x in leaves):
+        return _stick_slip_jit(posc, dt, max_steps, solver)
+    shape = tuple(lane_shape(posc))
+    n = math.prod(shape)
+    idx = np.minimum(np.arange(max(_LANE_BUCKET, 1 << max(n - 1, 0).bit_length())), n - 1)
+    lanes = [jax.device_put(np.broadcast_to(np.asarray(x), shape).reshape(-1)[idx]) for x in leaves]
+    out = _stick_slip_jit(jax.tree.unflatten(treedef, lanes), dt, max_steps, solver)
+    return jax.tree.map(
+        lambda y: jax.device_put(np.asarray(y)[:n].reshape(shape + np.shape(y)[1:])), out
+    )
 
 
 def stick_slip_cycle(
@@ -205,7 +229,7 @@ def stick_slip_cycle(
     """
     dt = default_dt(dt, solver)
     ms = max_steps_for(max_time, dt)
-    r = _stick_slip_jit(plain(osc), *traced(osc, dt, ms), solver)
+    r = _stick_slip_lanes(plain(osc), *traced(osc, dt, ms), solver)
     amp = jnp.maximum(jnp.abs(r["velocity_max"]), jnp.abs(r["velocity_min"]))
     return StickSlipCycle(amplitude=amp, position_amplitude=0.5 * (r["xi_max"] - r["xi_min"]), **r)
 
