@@ -276,29 +276,51 @@ class Attractors(ResultModule):
     def tables(self, osc) -> Tables:
         """The fixed-size lookup tables (section brackets and their labels) the compiled
         labelling kernel uses for `osc` (internal)."""
-        dtype = jnp.result_type(osc.D)
-        b = np.full(MAX_CYCLES, np.inf)
-        cl = np.full(MAX_CYCLES, _CONTINUE, np.int32)
-        ct = np.zeros(MAX_CYCLES)
-        nb = len(self.interval_bounds)
-        b[:nb] = self.interval_bounds
-        cl[:nb] = [c.label for c in self.cycles]
-        ct[:nb] = self.cycle_tol
-        il = np.full(MAX_CYCLES + 1, _CONTINUE, np.int32)
-        il[: nb + 1] = self.interval_labels
-        return Tables(
-            dt=np.asarray(self.dt, dtype),
-            t_max=np.asarray(self.max_time, dtype),
-            r_max=np.asarray(1e8, dtype),
-            fp_stable=np.asarray(self.steady_stable),
-            fp_tol=np.asarray(self.fp_tol, dtype),
-            a_stick=np.asarray(self.a_stick, dtype),
-            bounds=np.asarray(b, dtype),
-            interval_labels=np.asarray(il),
-            cycle_labels=np.asarray(cl),
-            cycle_tol=np.asarray(ct, dtype),
-            stick_label=np.asarray(self.stick_slip.fate, jnp.int32),
+        return _tables(
+            jnp.result_type(osc.D),
+            self.dt,
+            self.max_time,
+            self.steady_stable,
+            self.fp_tol,
+            self.a_stick,
+            self.interval_bounds,
+            self.interval_labels,
+            [c.label for c in self.cycles],
+            self.cycle_tol,
+            self.stick_slip.fate,
         )
+
+
+def _tables(dtype, dt, max_time, steady_stable, fp_tol, a_stick, bounds, il, labels, ctol, fate):
+    """`Tables` of numpy leaves (the kernels transfer them; `jnp.asarray` would compile)."""
+    b = np.full(MAX_CYCLES, np.inf)
+    cl = np.full(MAX_CYCLES, _CONTINUE, np.int32)
+    ct = np.zeros(MAX_CYCLES)
+    nb = len(bounds)
+    b[:nb] = bounds
+    cl[:nb] = labels
+    ct[:nb] = ctol
+    il_ = np.full(MAX_CYCLES + 1, _CONTINUE, np.int32)
+    il_[: nb + 1] = il
+    return Tables(
+        dt=np.asarray(dt, dtype),
+        t_max=np.asarray(max_time, dtype),
+        r_max=np.asarray(1e8, dtype),
+        fp_stable=np.asarray(steady_stable),
+        fp_tol=np.asarray(fp_tol, dtype),
+        a_stick=np.asarray(a_stick, dtype),
+        bounds=np.asarray(b, dtype),
+        interval_labels=np.asarray(il_),
+        cycle_labels=np.asarray(cl),
+        cycle_tol=np.asarray(ct, dtype),
+        stick_label=np.asarray(fate, jnp.int32),
+    )
+
+
+def table_template(dtype) -> Tables:
+    """`Tables` of the structure, shapes and dtypes `Attractors.tables` gives (values
+    meaningless): to compile the labeller before the attractors are known."""
+    return _tables(dtype, 0.05, 1.0, True, 0.1, 1.0, np.zeros(0), [0], [], np.zeros(0), 0)
 
 
 # ----------------------------------------------------------------------------- search

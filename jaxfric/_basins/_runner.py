@@ -29,6 +29,7 @@ import json
 import os
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Sequence
 
@@ -42,7 +43,7 @@ from .._deprecated import renamed_kwargs, warn_deprecated
 from .._integrate import _plain_osc, DEFAULT_CHUNK_SIZE, resolve_devices
 from .._report import ResultModule
 from . import _checkpoint
-from ._attractors import Attractors, find_attractors, osc_constants
+from ._attractors import Attractors, find_attractors, osc_constants, table_template
 from ._classify import label_states
 from ._codes import label_name, STEADY_SLIDING, UNRESOLVED
 
@@ -411,6 +412,32 @@ def _labeller(method, lanes, devices):
     return fn
 
 
+_WARMED: set = set()  # labeller signatures compiled (or being compiled) in this process
+
+
+def _warm_labeller(fn, sharding, posc, csize, dtype):
+    """Compile the labeller `fn` for the argument types of a `basins` call on a background
+    thread (XLA compiles without the GIL, so this overlaps the attractor search on a second
+    core); the labelling call then finds it compiled. Returns the thread, or None when the
+    signature was seen before or the call is sharded."""
+    leaves, treedef = jax.tree.flatten(posc)
+    key = (id(fn), csize, str(dtype), treedef, tuple((np.shape(x), str(x.dtype)) for x in leaves))
+    if sharding is not None or key in _WARMED:
+        return None
+    _WARMED.add(key)
+    xi = jax.device_put(np.zeros(csize, dtype))
+
+    def work():
+        try:
+            fn.lower(posc, table_template(dtype), xi, xi).compile()
+        except Exception:  # pragma: no cover - the labelling call compiles it then
+            pass
+
+    thread = threading.Thread(target=work, name="jaxfric-labeller-compile", daemon=True)
+    thread.start()
+    return thread
+
+
 # ----------------------------------------------------------------------------- checkpoint
 def _atomic_write_bytes(path, data: bytes):
     folder = os.path.dirname(os.path.abspath(path))
@@ -537,12 +564,8 @@ def basins(
             )
     t_start = time.perf_counter()
     spec = _Spec(osc, grid_or_samples, coordinates)
-    if attractors is None:
-        attractors = find_attractors(osc, method=method, dt=dt, max_time=max_time, cycles=cycles)
-    elif abs(attractors.dt - dt) > 0 or attractors.max_time != max_time:
+    if attractors is not None and (abs(attractors.dt - dt) > 0 or attractors.max_time != max_time):
         raise ValueError("attractors were computed with another dt/max_time than this call")
-    t_att = time.perf_counter() - t_start
-    tb = attractors.tables(osc)
 
     devices = list(resolve_devices(devices, "basins"))
     nd = len(devices)
@@ -559,6 +582,17 @@ def basins(
         lanes = min(4096, max(256, 1 << (quarter.bit_length() - 1)))
     lanes_dev = int(min(int(lanes), csize // nd))
     fn, sharding = _labeller(method, lanes_dev, devices)
+    dtype = jnp.result_type(osc.D)
+    posc = _plain_osc(osc, dtype)  # one labeller for every oscillator of a law type
+    warm = None
+    if attractors is None:
+        # the labeller compiles on another thread while the attractors are searched
+        warm = _warm_labeller(fn, sharding, posc, csize, dtype)
+        attractors = find_attractors(osc, method=method, dt=dt, max_time=max_time, cycles=cycles)
+    t_att = time.perf_counter() - t_start
+    tb = attractors.tables(osc)
+    if warm is not None:
+        warm.join()
 
     pc, pi = jax.process_count(), jax.process_index()
     mine = [i for i in range(n_chunks) if i % pc == pi]
@@ -595,10 +629,8 @@ def basins(
     bar = _Progress(len(mine), bool(progress))
     labels = np.full(spec.n, -128, np.int8)
     computed, loaded, iters = [], [], 0
-    dtype = jnp.result_type(osc.D)
     xs = osc_constants(osc)["xs"]
     t_label = 0.0
-    posc = _plain_osc(osc, dtype)  # one labeller for every oscillator of a law type
     for i in mine:
         a, b = i * chunk_size, min((i + 1) * chunk_size, spec.n)
         got = _load_chunk(folder, i, b - a) if folder is not None else None
@@ -612,8 +644,9 @@ def basins(
         pad = np.empty((csize, 2))
         pad[:, 0], pad[:, 1] = xs, 0.0  # padding: the steady state, labelled at once
         pad[: b - a] = s
-        xi = jnp.asarray(pad[:, 0], dtype)
-        v = jnp.asarray(pad[:, 1], dtype)
+        # (a transfer: `jnp.asarray` of a numpy array compiles a kernel per shape)
+        xi = jax.device_put(np.asarray(pad[:, 0], dtype))
+        v = jax.device_put(np.asarray(pad[:, 1], dtype))
         if sharding is not None:
             xi = jax.device_put(xi, sharding)
             v = jax.device_put(v, sharding)
