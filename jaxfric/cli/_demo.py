@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 import time
 
+import equinox as eqx
 import jax.numpy as jnp
 import matplotlib.pyplot as plt
 import numpy as np
@@ -40,19 +41,25 @@ def _f(x) -> float:
     return float(np.asarray(x))
 
 
+@eqx.filter_jit
+def _summary_values(osc):
+    # one compiled kernel (evaluated eagerly, every operation would compile on its own)
+    return osc.linear_stability(), osc.steady_state(), osc.friction_slope(), osc.stick_exit_state()
+
+
 def oscillator_summary(osc) -> dict:
     """Steady state and linear stability of `osc` as a JSON-friendly dict."""
-    st = osc.linear_stability()
+    st, xs, slope, exit_state = _summary_values(osc)
     out = {
         "D": _f(osc.D),
         "V0": _f(osc.V0),
         "law": repr(osc.law),
-        "steady_state": _f(osc.steady_state()),
-        "friction_slope": _f(osc.friction_slope()),
+        "steady_state": _f(xs),
+        "friction_slope": _f(slope),
         "extended_damping": _f(st.extended_damping),
         "eigenvalues": [[float(z.real), float(z.imag)] for z in np.asarray(st.eigenvalues)],
         "fixed_point": st.kind,
-        "stick_exit_state": [float(v) for v in np.asarray(osc.stick_exit_state())],
+        "stick_exit_state": [float(v) for v in np.asarray(exit_state)],
     }
     sc = osc.scales
     if sc is not None:
