@@ -28,6 +28,7 @@ from ._section import (
 )
 
 
+@eqx.filter_jit  # one compiled kernel (eagerly, each operation compiles per new shape)
 def _cycle_from_map(osc, rm: ReturnMap) -> LimitCycle:
     xs = osc.steady_state()
     A = rm.amplitude
@@ -199,7 +200,8 @@ def find_limit_cycles(
     cyc = _bracketed_newton(osc, a, b, fa, dt, max_time, solver, rtol, atol)
     out = []
     for i in range(k):
-        c = jax.tree.map(lambda x: x[i], cyc)
+        # (indexed on the host: an eager slice compiles per leaf shape)
+        c = jax.tree.map(lambda x: jax.device_put(np.asarray(x)[i]), cyc)
         A = float(c.section_amplitude)
         if not bool(c.result == RESULTS.successful) or not (a[i] - 1e-9 <= A <= b[i] + 1e-9):
             continue
