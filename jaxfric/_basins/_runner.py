@@ -415,14 +415,28 @@ def _labeller(method, lanes, devices):
 _WARMED: set = set()  # labeller signatures compiled (or being compiled) in this process
 
 
+def _spare_core() -> bool:
+    """Whether a second core looks free (the 1-minute load average below the core count
+    minus one): without one, the two compilations and the search only contend."""
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not on Linux
+        n = os.cpu_count() or 1
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):  # pragma: no cover
+        return False
+    return n >= 2 and load < n - 1
+
+
 def _warm_labeller(fn, sharding, posc, csize, dtype):
     """Compile the labeller `fn` for the argument types of a `basins` call on a background
     thread (XLA compiles without the GIL, so this overlaps the attractor search on a second
     core); the labelling call then finds it compiled. Returns the thread, or None when the
-    signature was seen before or the call is sharded."""
+    signature was seen before, the call is sharded or no core is spare."""
     leaves, treedef = jax.tree.flatten(posc)
     key = (id(fn), csize, str(dtype), treedef, tuple((np.shape(x), str(x.dtype)) for x in leaves))
-    if sharding is not None or key in _WARMED:
+    if sharding is not None or key in _WARMED or not _spare_core():
         return None
     _WARMED.add(key)
     xi = jax.device_put(np.zeros(csize, dtype))
