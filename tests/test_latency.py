@@ -1,0 +1,112 @@
+"""Fewer compilations on the first answers (issue 13): the host paths compile nothing per call,
+and the shortcuts taken for that give the values of the plain computation."""
+
+import logging
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxfric as jf
+from jaxfric._basins._attractors import osc_constants, table_template
+from jaxfric._orbits._section import plain, traced
+from jaxfric._orbits._stick_slip import _stick_slip_jit, _stick_slip_lanes
+
+
+class _Compiles(logging.Handler):
+    def __init__(self):
+        super().__init__(logging.DEBUG)
+        self.names = []
+
+    def emit(self, record):
+        msg = record.getMessage()
+        if msg.startswith("Finished XLA compilation of"):
+            self.names.append(msg.split()[4])
+
+
+@pytest.fixture
+def compiles():
+    h = _Compiles()
+    lg = logging.getLogger("jax")
+    old_level = lg.level
+    lg.addHandler(h)
+    lg.setLevel(logging.DEBUG)
+    with jax.log_compiles(True):
+        yield h.names
+    lg.removeHandler(h)
+    lg.setLevel(old_level)
+
+
+def test_osc_constants_are_the_methods_values():
+    # one compiled kernel, the same values as the oscillator's own (eager) methods
+    for osc in (
+        jf.BeltOscillator(D=0.05, V0=1.5, law=jf.ExponentialDecay(0.5, 0.5, 2)),
+        jf.BeltOscillator.paper_example(D=0.03),
+        jf.BeltOscillator(D=0.02, V0=0.7, law=jf.Cubic(0.4, -0.3, 0.2, -0.05)),
+    ):
+        c = osc_constants(osc)
+        assert c["xs"] == float(osc.steady_state())
+        assert c["mu0"] == float(osc.mu_static)
+        assert c["x_exit"] == float(osc.stick_exit_state()[0])
+        assert c["k1"] == float(osc.linear_stability().extended_damping)
+
+
+def test_table_template_has_the_tables_types():
+    osc = jf.BeltOscillator.paper_example(D=0.03)
+    tb = jf.find_attractors(osc).tables(osc)
+    tmpl = table_template(jnp.result_type(osc.D))
+    assert jax.tree.structure(tb) == jax.tree.structure(tmpl)
+    for a, b in zip(jax.tree.leaves(tb), jax.tree.leaves(tmpl)):
+        assert (np.shape(a), np.asarray(a).dtype) == (np.shape(b), np.asarray(b).dtype)
+
+
+def test_second_attractor_search_compiles_nothing(compiles):
+    # another oscillator of the same law type: every kernel and host step is reused
+    law = jf.ExponentialDecay(0.5, 0.5, 2.0)
+    jf.find_attractors(jf.BeltOscillator(D=0.05, V0=1.5, law=law), memo=False)
+    compiles.clear()
+    jf.find_attractors(jf.BeltOscillator(D=0.06, V0=1.4, law=law.replace(alpha=2.5)), memo=False)
+    assert compiles == []
+
+
+@pytest.mark.slow
+def test_stick_slip_lanes_match_the_unpadded_kernel(compiles):
+    # padding to 16 lanes (copies of the last) leaves every lane's result unchanged, and a
+    # scalar oscillator and a 9-value branch share one compilation
+    osc = jf.BeltOscillator.paper_example(D=0.03)
+    dt, ms = traced(plain(osc), 0.05, 2000)
+    for o in (osc, osc.replace(D=jnp.linspace(0.02, 0.05, 9))):
+        po = plain(o)
+        got = _stick_slip_lanes(po, dt, ms, "dopri8")
+        ref = _stick_slip_jit(po, dt, ms, "dopri8")
+        for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(ref)):
+            assert np.shape(a) == np.shape(b)
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    compiles.clear()
+    jf.stick_slip_cycle(osc.replace(D=0.035))
+    jf.stick_slip_branch(osc, "D", jnp.linspace(0.02, 0.05, 11))
+    assert "jit(_stick_slip_impl)" not in compiles
+
+
+@pytest.mark.slow
+def test_stability_map_quadrature_matches_averaging():
+    # the Newton shortcut for brackets without a root leaves the map's values those of
+    # `averaging` point by point (valid cycles, A < V0: there Newton converges)
+    osc = jf.BeltOscillator.paper_example(D=0.04)
+    D = jnp.linspace(0.0, 0.1, 5)
+    alpha = jnp.linspace(1.0, 8.0, 4)
+    sm = jf.stability_map(osc, ("D", D), ("alpha", alpha))
+    V0 = float(osc.V0)
+    n_valid = 0
+    for i, a in enumerate(np.asarray(alpha)):
+        for j, d in enumerate(np.asarray(D)):
+            o = osc.replace(D=float(d), alpha=float(a))
+            av = jf.averaging(o, amplitude_range=(1e-6 * V0, 2 * V0), n_scan=200, max_cycles=1)
+            got = float(sm.cycle_amplitude[i, j])
+            want = float(av.amplitudes[0])
+            assert np.isnan(got) == np.isnan(want)
+            if not np.isnan(want) and want < V0:
+                n_valid += 1
+                assert got == pytest.approx(want, rel=1e-9)
+    assert n_valid >= 3
