@@ -193,6 +193,8 @@ def _stick_slip_lanes(posc, dt, max_steps, solver):
         return _stick_slip_jit(posc, dt, max_steps, solver)
     shape = tuple(lane_shape(posc))
     n = math.prod(shape)
+    if n == 0:
+        return _stick_slip_jit(posc, dt, max_steps, solver)
     idx = np.minimum(np.arange(max(_LANE_BUCKET, 1 << max(n - 1, 0).bit_length())), n - 1)
     lanes = [jax.device_put(np.broadcast_to(np.asarray(x), shape).reshape(-1)[idx]) for x in leaves]
     out = _stick_slip_jit(jax.tree.unflatten(treedef, lanes), dt, max_steps, solver)
