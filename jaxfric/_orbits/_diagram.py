@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
@@ -11,8 +12,14 @@ from .._oscillator import BeltOscillator
 from ._continuation import _join, continue_cycles
 from ._cycles import find_limit_cycles
 from ._results import NumericalBifurcationDiagram
-from ._section import default_dt as _default_dt
+from ._section import default_dt as _default_dt, plain
 from ._stick_slip import _osc_at, stick_slip_branch
+
+
+@eqx.filter_jit
+def _extended_damping(osc):
+    # one compiled kernel (evaluated eagerly, every operation would compile on its own)
+    return osc.linear_stability().extended_damping
 
 
 def _averaged(osc, name, grid):
@@ -106,9 +113,7 @@ def numerical_bifurcation_diagram(
         osc, name, jnp.asarray(grid), dt=dt_, solver=solver, max_time=stick_slip_max_time
     )
     averaged = _averaged(osc, name, np.linspace(lo, hi, max(4 * int(n), 201)))
-    K1 = np.array(
-        [float(_osc_at(osc, name, float(p)).linear_stability().extended_damping) for p in grid]
-    )
+    K1 = np.array([float(_extended_damping(plain(_osc_at(osc, name, float(p))))) for p in grid])
     border = np.nan
     for i in range(len(grid) - 1):
         if K1[i] == 0 or np.sign(K1[i]) != np.sign(K1[i + 1]):
