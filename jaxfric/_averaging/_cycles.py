@@ -347,21 +347,18 @@ def averaging(
     found_np = np.asarray(found)
     scale = (np.abs(np.asarray(d3)) + np.abs(np.asarray(d1)) + np.abs(np.asarray(muV))) / 16
     g3_np = np.asarray(g3)
+    # indexed on the host, the fields in one compiled kernel (eager indexing and comparisons
+    # compile one kernel each)
+    roots_np, slopes_np, V0_np, R_np = (np.asarray(x) for x in (roots, slopes, V0s, R))
 
     def one(idx):
         cycles = []
         for i in range(found_np.shape[-1]):
             if bool(found_np[idx + (i,)]):
-                A = roots[idx + (i,)]
-                cycles.append(
-                    AveragedCycle(
-                        amplitude=A,
-                        slope=slopes[idx + (i,)],
-                        stable=slopes[idx + (i,)] < 0,
-                        valid=A < V0s[idx],
-                        validity_code=_validity_code(A, V0s[idx], R[idx]),
-                    )
+                fields = _cycle_fields(
+                    roots_np[idx + (i,)], slopes_np[idx + (i,)], V0_np[idx], R_np[idx]
                 )
+                cycles.append(AveragedCycle(**fields))
         return tuple(cycles), _hopf_type(g3_np[idx], scale[idx])
 
     if shape == ():
@@ -393,6 +390,17 @@ def _nested(shape, f, prefix=()):
     if len(prefix) == len(shape):
         return f(prefix)
     return tuple(_nested(shape, f, prefix + (i,)) for i in range(shape[len(prefix)]))
+
+
+@jax.jit
+def _cycle_fields(A, slope, V0, R):
+    return dict(
+        amplitude=A,
+        slope=slope,
+        stable=slope < 0,
+        valid=A < V0,
+        validity_code=_validity_code(A, V0, R),
+    )
 
 
 def _averaging_point(osc, bounds, relative, method, n_nodes, n_terms, n_scan, n_max, find):
