@@ -108,19 +108,23 @@ def _solve_amplitudes(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, rela
 
     a, b, _ = jax.lax.fori_loop(0, 12, bisect, (a0, b0, fa))
 
-    def polish(a, b):
+    def polish(a, b, real):
+        # a bracket without a sign change (its root is discarded) gets the problem
+        # y - y0 = 0, solved at once: the batched Newton loop runs as long as its slowest
+        # lane, and the other lanes' iterations do not change
+        mid = (a + b) / 2
         sol = optx.root_find(
-            lambda y, _: h(y),
+            lambda y, _: jnp.where(real, h(y), y - mid),
             optx.Newton(rtol=1e-13, atol=1e-15),
-            (a + b) / 2,
+            mid,
             options=dict(lower=a, upper=b),
             max_steps=64,
             throw=False,
         )
         ok = sol.result == optx.RESULTS.successful
-        return jnp.where(ok, sol.value, (a + b) / 2)
+        return jnp.where(ok, sol.value, mid)
 
-    roots = jax.vmap(polish)(a, b)
+    roots = jax.vmap(polish)(a, b, found)
     roots = jnp.where(found, roots, jnp.nan)
     slopes = jax.vmap(jax.grad(lambda a: _rate_scalar(osc, a, method, n_nodes, n_terms)))(
         jnp.where(found, roots, hi)
@@ -345,21 +349,18 @@ def averaging(
     found_np = np.asarray(found)
     scale = (np.abs(np.asarray(d3)) + np.abs(np.asarray(d1)) + np.abs(np.asarray(muV))) / 16
     g3_np = np.asarray(g3)
+    # indexed on the host, the fields in one compiled kernel (eager indexing and comparisons
+    # compile one kernel each)
+    roots_np, slopes_np, V0_np, R_np = (np.asarray(x) for x in (roots, slopes, V0s, R))
 
     def one(idx):
         cycles = []
         for i in range(found_np.shape[-1]):
             if bool(found_np[idx + (i,)]):
-                A = roots[idx + (i,)]
-                cycles.append(
-                    AveragedCycle(
-                        amplitude=A,
-                        slope=slopes[idx + (i,)],
-                        stable=slopes[idx + (i,)] < 0,
-                        valid=A < V0s[idx],
-                        validity_code=_validity_code(A, V0s[idx], R[idx]),
-                    )
+                fields = _cycle_fields(
+                    roots_np[idx + (i,)], slopes_np[idx + (i,)], V0_np[idx], R_np[idx]
                 )
+                cycles.append(AveragedCycle(**fields))
         return tuple(cycles), _hopf_type(g3_np[idx], scale[idx])
 
     if shape == ():
@@ -391,6 +392,17 @@ def _nested(shape, f, prefix=()):
     if len(prefix) == len(shape):
         return f(prefix)
     return tuple(_nested(shape, f, prefix + (i,)) for i in range(shape[len(prefix)]))
+
+
+@jax.jit
+def _cycle_fields(A, slope, V0, R):
+    return dict(
+        amplitude=A,
+        slope=slope,
+        stable=slope < 0,
+        valid=A < V0,
+        validity_code=_validity_code(A, V0, R),
+    )
 
 
 def _averaging_point(osc, bounds, relative, method, n_nodes, n_terms, n_scan, n_max, find):

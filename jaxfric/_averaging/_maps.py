@@ -97,6 +97,8 @@ def _on_grid(osc, updates, grid_shape, lo_rel, hi_rel, method, n_nodes, n_terms,
         flat = replace(flat, name, jnp.broadcast_to(values, shape).reshape(-1))
     dtype = dtype_of(osc)
     bounds = (jnp.asarray(lo_rel, dtype), jnp.asarray(hi_rel, dtype))
+    # (the chunk size changes results: the order of sums in the last bit, and through it the
+    # few roots Newton barely resolves, at the quadrature's steep drop above V0)
     cost = int(n_scan) * (3 * int(n_nodes) if method in ("quadrature", "sliding") else 1)
     statics = (method, int(n_nodes), n_terms, int(n_scan), int(n_max), (lo_rel, hi_rel))
     out = map_points(_map_point, flat, bounds, statics, cost=cost)
@@ -222,8 +224,14 @@ def averaged_bifurcation_diagram(
         osc, {name: values}, values.shape, lo, hi, method, n_nodes, n_terms, n_scan, max_cycles
     )
     return AveragedBifurcationDiagram(
-        parameter=name,
-        values=values,
+        parameter=name, values=values, **_diagram_fields(roots, slopes, found, K1, V0, R)
+    )
+
+
+@jax.jit
+def _diagram_fields(roots, slopes, found, K1, V0, R):
+    """The fields of an `AveragedBifurcationDiagram` (one compiled kernel, not one per op)."""
+    return dict(
         amplitudes=roots,
         stable=found & (slopes < 0),
         valid=found & (roots < V0[..., None]),
@@ -310,10 +318,14 @@ def stability_map(
         osc, {xn: X, yn: Y}, X.shape, lo, hi, method, n_nodes, None, n_scan, 1
     )
     return StabilityMap(
-        x_name=xn,
-        y_name=yn,
-        x=xv,
-        y=yv,
+        x_name=xn, y_name=yn, x=xv, y=yv, **_map_fields(roots, slopes, found, K1, V0)
+    )
+
+
+@jax.jit
+def _map_fields(roots, slopes, found, K1, V0):
+    """The fields of a `StabilityMap` (one compiled kernel, not one per op)."""
+    return dict(
         extended_damping=K1,
         cycle_amplitude=roots[..., 0],
         cycle_stable=found[..., 0] & (slopes[..., 0] < 0),
