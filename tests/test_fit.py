@@ -607,7 +607,7 @@ def test_trajectory_fit_second_fit_does_not_recompile(monkeypatch):
     osc = jf.BeltOscillator.paper_example(D=0.03)
     ts = np.linspace(0.2, 2.0, 10)
     x_s = float(osc.steady_state())
-    kw = dict(switch="smooth", dt=0.02, max_steps=2, params=("mu_inf",), warn=False)
+    kw = dict(switch="smooth", dt=0.02, max_steps=2, params=("mu_inf",), warn=False, throw=False)
     fits = []
     for amp, start, bounds, eps in ((0.3, 0.23, None, 1e-3), (0.2, 0.27, {"mu_inf": (0, 1)}, 2e-3)):
         # slip oscillation about the steady state, near the linearised solution (the fit

@@ -35,7 +35,9 @@ def fit():
 def test_outcome_is_an_enumeration_item_with_a_message(fit):
     assert fit.result == jf.FIT_RESULTS.successful
     assert bool(fit.success) and fit.result_name == "successful"
-    short = jf.fit_friction("exponential", W, _data(1), max_steps=2, starts=1, warn=False)
+    short = jf.fit_friction(
+        "exponential", W, _data(1), max_steps=2, starts=1, warn=False, throw=False
+    )
     assert not bool(short.success)
     assert short.result != jf.FIT_RESULTS.successful
     assert "max_steps" in short.result_name
