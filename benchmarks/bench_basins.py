@@ -560,7 +560,8 @@ def main():
             r["labels_identical_to_one_device"] = (
                 r.pop("labels_sha256") == hashlib.sha256(own.tobytes()).hexdigest()
             )
-            r["speedup_vs_one_device"] = ratio(res["grid"]["fast_map"], r, "seconds")
+            # the ratio keeps a copy of the measurement (not the dict that will hold it)
+            r["speedup_vs_one_device"] = ratio(res["grid"]["fast_map"], dict(r), "seconds")
         res["two_devices"] = r
         save()
         if not args.no_big:

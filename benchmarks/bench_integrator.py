@@ -290,7 +290,10 @@ def diffrax_event_fn(osc, t1, rtol, atol, max_phases=64, max_steps=200_000):
             sl_t = sol.ts[-1]
             sl_xi = sol.ys[0][-1]
             sl_v = jnp.where(hit, V0, sol.ys[1][-1])
-            sl_mode = jnp.where(hit, jnp.where(mode_at_zero(sl_xi) == 0, 0, -mode), mode)
+            # at w = 0 the force decides: stick, or slip on the side it pushes to (a near-tangent
+            # crossing may continue on the same side; flipping the sign there runs the lane on
+            # the wrong branch of the field)
+            sl_mode = jnp.where(hit, mode_at_zero(sl_xi), mode)
             sl_ok = (sol.result == ok_codes[0]) | (sol.result == ok_codes[1])
             stuck = mode == 0
             return (
@@ -357,12 +360,10 @@ def scipy_event_driven(osc, y0, t1, *, method, rtol, atol):
         if sol.status == 1:
             t = float(sol.t_events[0][0])
             xi, v = float(sol.y_events[0][0][0]), V0
-            if at_zero(xi) == 0:
+            mode = at_zero(xi)  # stick, or slip on the side the force pushes to
+            if mode == 0:
                 n_sticks += 1
                 first_stick = min(first_stick, t)
-                mode = 0
-            else:
-                mode = -mode
         elif sol.status == 0:
             t = t1
             xi, v = float(sol.y[0, -1]), float(sol.y[1, -1])
@@ -858,7 +859,7 @@ def configs(quick):
         peer_repeat=1,
         t1_acc=30.0,
         n_ref=32,
-        n_vector=1024,
+        n_vector=256,
         n_scipy=16,
         n_devices=65536,
         jf_dts={"rk4": [0.01, 0.02, 0.05, 0.1, 0.2, 0.5], "dp5": [0.01, 0.02, 0.05, 0.1, 0.2, 0.5]},
