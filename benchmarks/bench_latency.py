@@ -204,6 +204,8 @@ def run_child(spec, env_extra, timeout):
             res["error"] = None
     if proc.returncode != 0 or "vm_hwm_mb" not in res:
         res["error"] = f"exit code {proc.returncode}: {err.strip()[-2000:]}"
+    elif res.get("exit_code") not in (None, 0):  # a command that failed inside the runner
+        res["error"] = f"command exit code {res['exit_code']}: {err.strip()[-2000:]}"
     res["seconds_wall_outside"] = wall
     return res
 
@@ -211,7 +213,8 @@ def run_child(spec, env_extra, timeout):
 def workloads(quick, out_dir):
     n5, n20, grid, fig9 = (500, 2000, 64, 41) if quick else (5000, 20000, 512, 121)
     script = shutil.which("jaxfric")
-    demo_args = ["demo", "--out", os.path.join(out_dir, "demo")]
+    # --overwrite: the warm run writes into the folder the empty-cache run made
+    demo_args = ["demo", "--out", os.path.join(out_dir, "demo"), "--overwrite"]
     if quick:
         demo_args.append("--quick")
     w = [
