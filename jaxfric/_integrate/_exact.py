@@ -60,6 +60,26 @@ from ._lanes import (
 from ._tableau import _rk, ButcherTableau
 
 
+def _direction(mode, dtype):
+    """The friction direction `s = sign(w)` of a slip lane from its mode (+1 in stick)."""
+    return jnp.where(mode == SLIP_BACKWARD, -1.0, 1.0).astype(dtype)
+
+
+def _slip_margins(V0, s, v0, v1):
+    """`s w` at the two ends of a step (positive while the slip direction holds)."""
+    return s * (V0 - v0), s * (V0 - v1)
+
+
+def _crossed(g0, g1, h):
+    """Whether the step crosses `w = 0` (or ends on it after starting off it)."""
+    return ((g1 < 0) | ((g1 == 0) & (g0 > 0))) & (h > 0)
+
+
+def _sec_crossed(mode, v0, v1, h):
+    """A downward crossing of `xi' = 0` in forward slip (then `xi'' = xi_S - xi <= 0` there)."""
+    return (mode == SLIP_FORWARD) & (v0 > 0) & (v1 <= 0) & (h > 0)
+
+
 def _exact_propose(
     osc,
     st: LaneState,
@@ -78,22 +98,20 @@ def _exact_propose(
     mu0 = osc.mu_static
     trunc, h_nom, h = _step_length(st, t_target, dt)
     stick = st.mode == STICK
-    s = jnp.where(st.mode == SLIP_BACKWARD, -1.0, 1.0).astype(dtype)
+    s = _direction(st.mode, dtype)
 
     def accel(x, u):
         return osc.acceleration(x, u, s)
 
     xi1, v1, a1 = _rk(accel, st.xi, st.v, st.a, h, tab)
 
-    g0 = s * (V0 - st.v)
-    g1 = s * (V0 - v1)
-    crossed = ((g1 < 0) | ((g1 == 0) & (g0 > 0))) & (h > 0)
+    g0, g1 = _slip_margins(V0, s, st.v, v1)
+    crossed = _crossed(g0, g1, h)
     refining = st.ev != EV_NONE
     if stop_at_section:
         on_sec = st.ev == EV_SECTION
         target = jnp.where(on_sec, 0.0, V0)
-        # downward crossing of xi' = 0 in forward slip (then xi'' = xi_S - xi <= 0 there)
-        sec_crossed = (st.mode == SLIP_FORWARD) & (st.v > 0) & (v1 <= 0) & (h > 0)
+        sec_crossed = _sec_crossed(st.mode, st.v, v1, h)
         before = jnp.where(on_sec, v1 > 0, g1 > 0)
     else:
         target = V0
@@ -110,24 +128,45 @@ def _exact_propose(
         located = jnp.where(on_sec, _C_SECTION, located)
     refine_case = jnp.where(converged, located, jnp.where(before, _C_REFINE, _C_REFINE_PAST))
     fresh_case = jnp.where(trunc, _C_SLIP_END, _C_SLIP)
-    # seed of the first trial step of a new event (a crossing of w = 0 or of the section, or
-    # the extremum of a possible touch)
-    if stop_at_section:
-        seed_target = jnp.where(sec_crossed & ~crossed, 0.0, V0)
-    else:
-        seed_target = V0
-    theta = _crossing_guess(sg(st.v), sg(v1), sg(st.a), sg(h), sg(seed_target))
+
+    def seed(ops):
+        # seed of the first trial step of a new event (a crossing of w = 0 or of the section,
+        # or the extremum of a possible touch), recomputed from the step's end values
+        st_v, v1_, st_a, a1_, mode, h_ = ops
+        s_ = _direction(mode, dtype)
+        if stop_at_section:
+            g0_, g1_ = _slip_margins(V0, s_, st_v, v1_)
+            sec = _sec_crossed(mode, st_v, v1_, h_) & ~_crossed(g0_, g1_, h_)
+            seed_target = jnp.where(sec, 0.0, V0)
+        else:
+            seed_target = V0
+        return _crossing_guess(sg(st_v), sg(v1_), sg(st_a), sg(h_), sg(seed_target))
+
+    def graze_terms(ops):
+        st_v, v1_, st_a, a1_, mode, h_ = ops
+        s_ = _direction(mode, dtype)
+        g0_, g1_ = _slip_margins(V0, s_, st_v, v1_)
+        return g0_, g1_, (sg(g0_), sg(g1_), sg(-s_ * h_ * st_a), sg(-s_ * h_ * a1_))
+
+    # the branches read only arrays that are materialised anyway (state and proposal) and
+    # compute the graze terms and the seed inside, so no intermediate is written out per lane
+    ops = (st.v, v1, st.a, a1, st.mode, h)
     if grazing:
-        gg = (sg(g0), sg(g1), sg(-s * h * st.a), sg(-s * h * a1))
         # the extremum test (a square root and divisions per lane) only runs in iterations
         # where some lane passes its cheap necessary bound; almost no lane ever does
-        graze, th_graze = lax.cond(
-            jnp.any(_graze_bound(*gg)),
-            lambda gg: _graze_candidate(*gg),
-            lambda gg: (jnp.zeros(gg[0].shape, bool), jnp.full_like(gg[0], 0.5)),
-            gg,
+
+        def with_graze(ops):
+            g0_, g1_, gg = graze_terms(ops)
+            graze_, th_graze = _graze_candidate(*gg)
+            theta_ = jnp.where(graze_ & ~_crossed(g0_, g1_, ops[5]), th_graze, seed(ops))
+            return graze_, theta_
+
+        def without_graze(ops):
+            return jnp.zeros(ops[0].shape, bool), seed(ops)
+
+        graze, theta = lax.cond(
+            jnp.any(_graze_bound(*graze_terms(ops)[2])), with_graze, without_graze, ops
         )
-        theta = jnp.where(graze & ~crossed, th_graze, theta)
         fresh_case = jnp.where(graze & (h > 0), _C_GRAZE, fresh_case)
         # the RK step to the Hermite extremum: crossed -> locate the crossing in [0, h]; not
         # crossed -> a near miss, the (shorter) step is accepted
@@ -135,6 +174,8 @@ def _exact_propose(
         refine_case = jnp.where(
             graze_check, jnp.where(crossed, _C_REFINE_PAST, _C_SLIP), refine_case
         )
+    else:
+        theta = seed(ops)
     if stop_at_section:
         fresh_case = jnp.where(sec_crossed, _C_SEC_EVENT, fresh_case)
     fresh_case = jnp.where(crossed, _C_EVENT, fresh_case)
