@@ -611,6 +611,11 @@ def simulate(
     for start in range(0, n, chunk):
         m = min(chunk, n - start)
         part = lanes(flat, start, m)
+        if outs:
+            # one chunk at a time: the next chunk's states wait for the previous chunk's
+            # result (the runtime would otherwise run the chunks' loops concurrently, whose
+            # working sets then compete for the cache: much slower than one after the other)
+            _, part = lax.optimization_barrier((outs[-1]["xi1"], part))
         o_osc = posc
         if per_lane:
             o_osc = jax.tree.map(
