@@ -333,9 +333,18 @@ def _solve_lanes(osc, xi0, v0, t0, t1, dt, ts, eps, config: _Config):
         return sw.propose(osc, st, tt, dt)
 
     init = (st, k, (xs, vs, ms), propose(st, target(st, k)))
-    st, k, saves, _ = eqxi.while_loop(
-        cond, body, init, max_steps=config.max_steps, kind=config.kind
-    )
+    if config.kind == "plain":
+        # nothing is differentiated or batched: a bare loop that tests `cond` once per
+        # iteration (the equinox loop evaluates it in the body and again in its condition)
+        _, (st, k, saves, _) = lax.while_loop(
+            lambda c: (c[0] < config.max_steps) & cond(c[1]),
+            lambda c: (c[0] + 1, body(c[1])),
+            (jnp.asarray(0, jnp.int32), init),
+        )
+    else:
+        st, k, saves, _ = eqxi.while_loop(
+            cond, body, init, max_steps=config.max_steps, kind=config.kind
+        )
     pending = st.t < t1
     if config.save_ts:
         pending = pending | (k < n_save)
@@ -415,6 +424,10 @@ def _forward_mode(*args) -> bool:
                 return True
             x = getattr(x, "val", None)
     return False
+
+
+def _any_tracer(*args) -> bool:
+    return any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(args))
 
 
 def _float_dtype(y0, osc):
@@ -514,6 +527,8 @@ def simulate(
         raise TypeError(f"osc must be a jaxfric.BeltOscillator, got {type(osc).__name__}")
     if switch not in ("exact", "smooth"):
         raise ValueError(f"switch must be 'exact' or 'smooth', got {switch!r}")
+    # no traced input at all (an eager call): nothing can be differentiated or batched
+    plain_loop = kind is None and not _any_tracer(osc, y0, eps, t0, t1, dt, saveat)
     if kind is None:
         kind = "lax" if _forward_mode(osc, y0, eps) else "checkpointed"
     if kind not in ("checkpointed", "lax", "bounded"):
@@ -584,7 +599,7 @@ def simulate(
         n_save=n_save,
         save_ts=save_ts,
         max_steps=int(max_steps),
-        kind=kind,
+        kind="plain" if plain_loop else kind,
         max_event_iterations=int(max_event_iterations),
     )
     chunk = DEFAULT_CHUNK_SIZE if chunk_size is None else int(chunk_size)
