@@ -503,7 +503,9 @@ def simulate(
       (both). Default `None`: `"lax"` when an input carries forward-mode tangents (under
       `jax.jvp`/`jax.jacfwd`, also inside `jax.vmap`), else `"checkpointed"`; so both
       `jax.jacfwd` and `jax.jacrev` work with the defaults. Under `jax.jacfwd(jax.jit(f))` the
-      tangents are invisible at trace time: pass `kind="lax"` there.
+      tangents are invisible at trace time: pass `kind="lax"` there. A call with no traced
+      input at all (outside `jit`, `grad`, `vmap`) cannot be differentiated and runs a
+      bare `lax.while_loop` (the same steps and results, less overhead).
     - `devices`: the devices to shard each chunk over, a sequence of `jax.Device` (default:
       `jax.local_devices()`), as in [`jaxfric.basins`][]. A count is deprecated.
     - `max_event_iterations`: cap on Newton iterations per event.
