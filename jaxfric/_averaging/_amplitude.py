@@ -229,3 +229,83 @@ def rate(osc, A, method, n_nodes, n_terms):
 def rate_slope(osc, A, method, n_nodes, n_terms):
     """dg/dA for an oscillator or a batch (no input checks)."""
     return _evaluate(_slope_point, _slope_all, osc, A, method, n_nodes, n_terms)
+
+
+# ----------------------------------------------------------------------------- signs of g(A)
+# The cycle search uses the values of g on its scan grid and at its bisection points only
+# through their signs. The functions below give those signs at a fraction of the cost of the
+# quadrature: the same sums, but with a polynomial cosine (XLA's float64 cosine dominates the
+# cost of the crossing branch), together with a bound on how far the value can be from the
+# value the quadrature computes; a sign is certain where the value exceeds its bound, and the
+# caller evaluates the quadrature itself where it does not.
+
+
+def _cos_0_pi(t):
+    """cos(t) for t in [0, pi], as -sin(t - pi/2) by its Taylor polynomial (error below the
+    rounding of float64 on the whole interval; vectorises, unlike the library cosine)."""
+    s = t - jnp.pi / 2
+    s2 = s * s
+    # p(s^2) = sin(s) / s up to the term s^20
+    p = jnp.full_like(s, (-1.0) ** 10 / math.factorial(21))
+    for k in range(19, 0, -2):
+        p = p * s2 + (-1.0) ** ((k - 1) // 2) / math.factorial(k)
+    return -s * p
+
+
+def has_fast_signs(law) -> bool:
+    """Whether `rate_sign_parts` supports the law: it needs bounds of mu and mu' for w >= 0,
+    which the exponential and rational laws give (mu between mu_inf and mu_inf + dmu,
+    |mu'| <= alpha |dmu|)."""
+    return isinstance(law, (ExponentialDecay, RationalDecay))
+
+
+def _sign_bound(osc, A, n, dtype, muV):
+    """A bound of the distance between the quadrature's value of the friction average at `A`
+    and the value of `_cross_parts` / `_slide_parts`: both sums of `n` terms round (at most
+    `|mu - mu(V0)| <= |mu_inf| + |dmu| + |mu(V0)|` each), and the cosines of `_cross_parts`
+    differ from the library's by a few units of the last place, which moves a term by at
+    most `alpha |dmu| A` times as much. The factor 16 is a margin."""
+    law = osc.law
+    size = jnp.abs(law.mu_inf) + jnp.abs(law.dmu) + 2 * jnp.abs(muV)
+    return 16 * (n + 16) * jnp.finfo(dtype).eps * (size + jnp.abs(law.alpha * law.dmu) * A)
+
+
+def _cross_parts(osc, A_c, n, dtype, muV):
+    """`_cross_average` with the polynomial cosine (see `_sign_bound`)."""
+    law, V0 = osc.law, osc.V0
+    x, wq = _gauss_legendre(n, dtype)
+    # (the barrier keeps XLA from recomputing arccos at every node of a fused loop)
+    tk = jax.lax.optimization_barrier(jnp.arccos(V0 / A_c))
+    c1 = _cos_0_pi(tk * (x + 1) / 2)
+    c2 = _cos_0_pi(tk + (jnp.pi - tk) * (x + 1) / 2)
+    # the node sums as matrix-vector products (faster than XLA's fused reductions here)
+    p1 = tk / 2 * (((-law(A_c * c1 - V0) - muV) * c1) @ wq)  # w < 0: F = -mu(|w|)
+    p2 = (jnp.pi - tk) / 2 * (((law(V0 - A_c * c2) - muV) * c2) @ wq)
+    return (p1 + p2) / jnp.pi
+
+
+def _slide_parts(osc, A, n, dtype, muV):
+    """`_slide_average` as a matrix-vector product (see `_sign_bound`)."""
+    t = jnp.arange(n, dtype=dtype) * (2 * jnp.pi / n)
+    c = jnp.cos(t)
+    return ((osc.law(osc.V0 - A * c) - muV) * c) @ jnp.full((n,), 1 / n, dtype)
+
+
+def rate_sign_parts(osc, a, n_nodes, branch):
+    """`(v, bound)` for one amplitude `a > 0`: `v` is within `bound` of the value of
+    `_rate_scalar(osc, a, "quadrature", n_nodes, None, branch)`, so where `|v| > bound` the
+    two have the same sign. `branch="cross"` needs `a > V0`; `"both"` picks the branch as the
+    quadrature does."""
+    dtype = jnp.result_type(a, dtype_of(osc))
+    muV = osc.law(osc.V0)
+    damp = -osc.D * a
+    if branch == "cross":
+        fr = _cross_parts(osc, a, n_nodes, dtype, muV)
+    else:
+        sliding = a <= osc.V0
+        sl = _slide_parts(osc, jnp.where(sliding, a, jnp.zeros_like(a)), n_nodes, dtype, muV)
+        cr = _cross_parts(osc, jnp.where(sliding, 2 * osc.V0, a), n_nodes, dtype, muV)
+        fr = jnp.where(sliding, sl, cr)
+    eps = jnp.finfo(dtype).eps
+    bound = _sign_bound(osc, a, n_nodes, dtype, muV) + 4 * eps * (jnp.abs(damp) + jnp.abs(fr))
+    return damp + fr, bound

@@ -120,17 +120,17 @@ def _chunk_kernel(fn, statics, shared, batched):
     return jax.vmap(lambda b: fn(b, shared, *statics))(batched)
 
 
-def map_points(fn, batched, shared=None, statics=(), *, cost=1):
+def map_points(fn, batched, shared=None, statics=(), *, cost=1, size=None):
     """`jax.vmap(lambda b: fn(b, shared, *statics))(batched)`, evaluated in fixed-size chunks.
 
     `batched` is a pytree whose leaves share a leading axis of `n` points; `fn` must be a
     module-level function (so the jitted chunk kernel is reused across calls) and `statics`
     hashable. The last chunk is padded by repeating the last point. Returns the outputs with
-    leading axis `n`.
+    leading axis `n`. `size` (points per chunk) overrides the size `chunk_size(n, cost)`.
     """
     leaves = jax.tree.leaves(batched)
     n = int(leaves[0].shape[0])
-    size = chunk_size(n, cost)
+    size = chunk_size(n, cost) if size is None else int(size)
     n_chunks = -(-n // size)
     pad = n_chunks * size - n
     # Concrete inputs are cut into chunks on the host: slicing a JAX array with a new offset

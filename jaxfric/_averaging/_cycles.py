@@ -18,7 +18,7 @@ from .._checks import check_positive, is_concrete
 from .._enum import CYCLE_VALIDITY, EnumerationItem, LegacyValidity
 from .._oscillator import BeltOscillator
 from .._report import ResultModule, to_data
-from ._amplitude import _rate_scalar, rate, rate_slope
+from ._amplitude import _rate_scalar, has_fast_signs, rate, rate_sign_parts, rate_slope
 from ._common import (
     batch_shape,
     check_method,
@@ -64,33 +64,33 @@ def _validity_code(A, V0, R):
     return jnp.where(A < V0, VALID, jnp.where(A < R, TOUCHES_STICK, OUTSIDE_STICK_SLIP))
 
 
-def _solve_amplitudes(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, relative=None):
-    """Positive roots of g(A)/A in [lo, hi]: sign-change scan, bisection, Newton polish.
-
-    `relative=(lo_rel, hi_rel)` (static floats, `lo = lo_rel V0`, `hi = hi_rel V0`) tells on
-    which side of $V_0$ every scan point lies, so the quadrature evaluates only the formula of
-    that side there (the same values as evaluating both and selecting one).
-    """
+def _brackets(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, relative=None):
+    """Brackets `(a, b)` of the first `n_max` roots of g(A)/A in [lo, hi] (sign-change scan
+    and 12 bisections), whether each holds a root, and the number of sign changes; see
+    `_solve_amplitudes`."""
     dtype = dtype_of(osc)
     lo = jnp.asarray(lo, dtype)
     hi = jnp.asarray(hi, dtype)
     h = lambda a: _rate_scalar(osc, a, method, n_nodes, n_terms) / a
     grid = lo + (hi - lo) * jnp.linspace(0.0, 1.0, n_scan, dtype=dtype)
+    fast = relative is not None and method == "quadrature" and has_fast_signs(osc.law)
     if relative is not None and method == "quadrature":
         rel = relative[0] + (relative[1] - relative[0]) * np.linspace(0.0, 1.0, n_scan)
         # A / V0 equals rel to rounding; the margin keeps points next to V0 on the safe path
         k1 = int(np.searchsorted(rel, 1.0 - 1e-6))
         k2 = int(np.searchsorted(rel, 1.0 + 1e-6))
         side = lambda branch: lambda a: _rate_scalar(osc, a, method, n_nodes, n_terms, branch) / a
-        hv = jnp.concatenate(
-            [
-                jax.vmap(side("slide"))(grid[:k1]),
-                jax.vmap(h)(grid[k1:k2]),
-                jax.vmap(side("cross"))(grid[k2:]),
-            ]
-        )
+        if fast:
+            # beyond V0 only the signs are needed (below): certain ones from the cheap sums,
+            # the quadrature itself where a value is within its bound of zero
+            v, bound = jax.vmap(lambda a: rate_sign_parts(osc, a, n_nodes, "cross"))(grid[k2:])
+            cross = _certain_signs(v, bound, side("cross"), grid[k2:])
+        else:
+            cross = jax.vmap(side("cross"))(grid[k2:])
+        hv = jnp.concatenate([jax.vmap(side("slide"))(grid[:k1]), jax.vmap(h)(grid[k1:k2]), cross])
     else:
         hv = jax.vmap(h)(grid)
+    # (only the signs of `hv` and of the bisection values below enter the results)
     s = jnp.sign(hv)
     change = (s[:-1] * s[1:] < 0) | ((s[1:] == 0) & (s[:-1] != 0))
     count = jnp.sum(change)
@@ -99,14 +99,45 @@ def _solve_amplitudes(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, rela
     a0, b0 = grid[idx], grid[idx + 1]
     fa = hv[idx]
 
+    if fast:
+
+        def values(m):
+            v, bound = jax.vmap(lambda a: rate_sign_parts(osc, a, n_nodes, "both"))(m)
+            return _certain_signs(v, bound, h, m)
+
+    else:
+        values = jax.vmap(h)
+
     def bisect(_, carry):
         a, b, fa = carry
         m = (a + b) / 2
-        fm = jax.vmap(h)(m)
+        fm = values(m)
         left = jnp.sign(fm) == jnp.sign(fa)
         return jnp.where(left, m, a), jnp.where(left, b, m), jnp.where(left, fm, fa)
 
     a, b, _ = jax.lax.fori_loop(0, 12, bisect, (a0, b0, fa))
+    return a, b, found, count
+
+
+def _solve_amplitudes(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, relative=None):
+    """Positive roots of g(A)/A in [lo, hi]: sign-change scan, bisection, Newton polish.
+
+    `relative=(lo_rel, hi_rel)` (static floats, `lo = lo_rel V0`, `hi = hi_rel V0`) tells on
+    which side of $V_0$ every scan point lies, so the quadrature evaluates only the formula of
+    that side there (the same values as evaluating both and selecting one).
+    """
+    a, b, found, count = _brackets(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, relative)
+    roots, slopes, _ = _polish(osc, a, b, found, hi, method, n_nodes, n_terms)
+    return roots, slopes, found, count
+
+
+def _polish(osc, a, b, found, hi, method, n_nodes, n_terms, max_steps=64):
+    """Roots by Newton's method in the brackets `(a, b)` where `found` (the bracket's middle
+    where Newton fails), and the slopes g' there; and whether Newton stopped within
+    `max_steps` steps at every bracket (the iterations do not depend on `max_steps`)."""
+    dtype = dtype_of(osc)
+    hi = jnp.asarray(hi, dtype)
+    h = lambda a: _rate_scalar(osc, a, method, n_nodes, n_terms) / a
 
     def polish(a, b, real):
         # a bracket without a sign change (its root is discarded) gets the problem
@@ -118,19 +149,35 @@ def _solve_amplitudes(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, rela
             optx.Newton(rtol=1e-13, atol=1e-15),
             mid,
             options=dict(lower=a, upper=b),
-            max_steps=64,
+            max_steps=max_steps,
             throw=False,
         )
         ok = sol.result == optx.RESULTS.successful
-        return jnp.where(ok, sol.value, mid)
+        stopped = sol.result != optx.RESULTS.nonlinear_max_steps_reached
+        return jnp.where(ok, sol.value, mid), stopped
 
-    roots = jax.vmap(polish)(a, b, found)
+    roots, stopped = jax.vmap(polish)(a, b, found)
     roots = jnp.where(found, roots, jnp.nan)
     slopes = jax.vmap(jax.grad(lambda a: _rate_scalar(osc, a, method, n_nodes, n_terms)))(
         jnp.where(found, roots, hi)
     )
     slopes = jnp.where(found, slopes, jnp.nan)
-    return roots, slopes, found, count
+    return roots, slopes, jnp.all(stopped)
+
+
+def _certain_signs(v, bound, exact, a):
+    """Values with the signs of `exact(a)` (1-D): `v` where `|v| > bound` (the sign of `v` is
+    then the sign of `exact`), `exact(a_i)` itself at the other points, one after another
+    (there are almost never any)."""
+    unsure = ~(jnp.abs(v) > bound)
+
+    def one(carry):
+        v, unsure = carry
+        i = jnp.argmax(unsure)
+        return v.at[i].set(exact(a[i])), unsure.at[i].set(False)
+
+    v, _ = jax.lax.while_loop(lambda c: jnp.any(c[1]), one, (v, unsure))
+    return v
 
 
 class AveragedCycle(ResultModule):

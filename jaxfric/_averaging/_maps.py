@@ -16,12 +16,13 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike
 
-from .._checks import check_positive
+from .._checks import check_positive, is_concrete
 from .._deprecated import warn_deprecated
 from .._enum import PORTRAIT, QUADRANT
 from .._friction import _float_array
 from .._oscillator import BeltOscillator
 from .._report import ResultModule
+from ._amplitude import has_fast_signs
 from ._common import (
     _is_curve,
     batch_shape,
@@ -31,6 +32,7 @@ from ._common import (
     check_osc,
     check_scalar,
     check_values,
+    chunk_size,
     dtype_of,
     flatten,
     map_points,
@@ -38,7 +40,13 @@ from ._common import (
     unflatten,
 )
 from ._cubic import friction_planes, FrictionPlanes, K_from_k
-from ._cycles import _solve_amplitudes, _stick_slip_radius, _validity_code
+from ._cycles import (
+    _brackets,
+    _polish,
+    _solve_amplitudes,
+    _stick_slip_radius,
+    _validity_code,
+)
 from ._hopf import extended_damping as _K1
 
 
@@ -80,6 +88,21 @@ def _map_point(osc, bounds, method, n_nodes, n_terms, n_scan, n_max, relative):
     return roots, slopes, found, _K1(osc), osc.V0, _stick_slip_radius(osc)
 
 
+def _bracket_point(osc, bounds, method, n_nodes, n_terms, n_scan, n_max, relative):
+    """The first part of `_map_point`: the root brackets (traceable)."""
+    lo_rel, hi_rel = bounds
+    a, b, found, _ = _brackets(
+        osc, lo_rel * osc.V0, hi_rel * osc.V0, method, n_nodes, n_terms, n_scan, n_max, relative
+    )
+    return a, b, found, _K1(osc), osc.V0, _stick_slip_radius(osc)
+
+
+def _polish_point(batch, bounds, method, n_nodes, n_terms, max_steps):
+    """The second part of `_map_point`: roots and slopes in the brackets (traceable)."""
+    osc, a, b, found = batch
+    return _polish(osc, a, b, found, bounds[1] * osc.V0, method, n_nodes, n_terms, max_steps)
+
+
 def _on_grid(osc, updates, grid_shape, lo_rel, hi_rel, method, n_nodes, n_terms, n_scan, n_max):
     """`_map_point` at every point of `grid_shape` (after the batch shape of `osc`), with the
     parameters of `updates` (name -> array of `grid_shape`) set per point; in chunks."""
@@ -101,8 +124,47 @@ def _on_grid(osc, updates, grid_shape, lo_rel, hi_rel, method, n_nodes, n_terms,
     # few roots Newton barely resolves, at the quadrature's steep drop above V0)
     cost = int(n_scan) * (3 * int(n_nodes) if method in ("quadrature", "sliding") else 1)
     statics = (method, int(n_nodes), n_terms, int(n_scan), int(n_max), (lo_rel, hi_rel))
-    out = map_points(_map_point, flat, bounds, statics, cost=cost)
+    concrete = all(is_concrete(x) for x in jax.tree.leaves((flat, bounds)))
+    if not (method == "quadrature" and has_fast_signs(osc.law) and concrete):
+        out = map_points(_map_point, flat, bounds, statics, cost=cost)
+        return unflatten(out, shape)
+    out = _on_points_split(flat, bounds, statics, cost)
     return unflatten(out, shape)
+
+
+def _on_points_split(flat, bounds, statics, cost):
+    """`map_points(_map_point, ...)` in two passes with the same results: the brackets of
+    every point (they depend only on signs of g, see `_brackets`, so their chunks can be
+    large), then Newton and the slopes only at the points with a root, in chunks of the size
+    `_map_point` gets (Newton's values depend on it in the last bit). Newton runs a few steps
+    first and again with its full step budget where a bracket needs more (rarely: the slowest
+    bracket of a chunk sets how long the whole chunk iterates)."""
+    method, n_nodes, n_terms, n_scan, n_max, _ = statics
+    n = int(jax.tree.leaves(flat)[0].shape[0])
+    size = chunk_size(n, cost)
+    a, b, found, K1, V0, R = map_points(
+        _bracket_point, flat, bounds, statics, cost=int(n_scan) * int(n_nodes)
+    )
+    a, b, found = np.asarray(a), np.asarray(b), np.asarray(found)
+    roots = np.full(a.shape, np.nan, a.dtype)
+    slopes = np.full(a.shape, np.nan, a.dtype)
+    todo = np.nonzero(found.any(axis=1))[0]
+    for max_steps in (8, 64):
+        if todo.size == 0:
+            break
+        sub = jax.tree.map(lambda x: np.asarray(x)[todo], flat)
+        r, s, stopped = map_points(
+            _polish_point,
+            (sub, a[todo], b[todo], found[todo]),
+            bounds,
+            (method, n_nodes, n_terms, max_steps),
+            size=size,
+        )
+        stopped = np.asarray(stopped) | (max_steps == 64)
+        roots[todo[stopped]] = np.asarray(r)[stopped]
+        slopes[todo[stopped]] = np.asarray(s)[stopped]
+        todo = todo[~stopped]
+    return jnp.asarray(roots), jnp.asarray(slopes), jnp.asarray(found), K1, V0, R
 
 
 def _relative_range(caller, relative_amplitude_range, amplitude_range) -> tuple[float, float]:
