@@ -242,13 +242,15 @@ def rate_slope(osc, A, method, n_nodes, n_terms):
 
 def _cos_0_pi(t):
     """cos(t) for t in [0, pi], as -sin(t - pi/2) by its Taylor polynomial (error below the
-    rounding of float64 on the whole interval; vectorises, unlike the library cosine)."""
-    s = t - jnp.pi / 2
+    rounding of t's precision on the whole interval; vectorises, unlike the library
+    cosine)."""
+    s = t - np.asarray(np.pi / 2, t.dtype)
     s2 = s * s
-    # p(s^2) = sin(s) / s up to the term s^20
-    p = jnp.full_like(s, (-1.0) ** 10 / math.factorial(21))
-    for k in range(19, 0, -2):
-        p = p * s2 + (-1.0) ** ((k - 1) // 2) / math.factorial(k)
+    # p(s^2) = sin(s) / s up to the term s^(top - 1); the remainder is (pi/2)^(top+2)/(top+2)!
+    top = 21 if t.dtype == jnp.float64 else 13
+    p = jnp.full_like(s, (-1.0) ** ((top - 1) // 2) / math.factorial(top))
+    for k in range(top - 2, 0, -2):
+        p = p * s2 + np.asarray((-1.0) ** ((k - 1) // 2) / math.factorial(k), t.dtype)
     return -s * p
 
 
@@ -264,18 +266,26 @@ def _sign_bound(osc, A, n, dtype, muV):
     and the value of `_cross_parts` / `_slide_parts`: both sums of `n` terms round (at most
     `|mu - mu(V0)| <= |mu_inf| + |dmu| + |mu(V0)|` each), and the cosines of `_cross_parts`
     differ from the library's by a few units of the last place, which moves a term by at
-    most `alpha |dmu| A` times as much. The factor 16 is a margin."""
+    most `alpha |dmu| A` times as much; in a lower precision `dtype` the inputs round too,
+    by the same relative amount (the kink angle, ill-conditioned near V0, is computed in the
+    full precision). The factor 16 is a margin."""
     law = osc.law
     size = jnp.abs(law.mu_inf) + jnp.abs(law.dmu) + 2 * jnp.abs(muV)
     return 16 * (n + 16) * jnp.finfo(dtype).eps * (size + jnp.abs(law.alpha * law.dmu) * A)
 
 
-def _cross_parts(osc, A_c, n, dtype, muV):
-    """`_cross_average` with the polynomial cosine (see `_sign_bound`)."""
+def _cross_parts(osc, A_c, n, dtype, muV, work=None):
+    """`_cross_average` with the polynomial cosine (see `_sign_bound`), evaluated in the
+    precision `work` if given (the kink angle in `dtype`: it is ill-conditioned near V0)."""
     law, V0 = osc.law, osc.V0
+    tk = jnp.arccos(V0 / A_c)
+    if work is not None:
+        cast = lambda x: jnp.asarray(x).astype(work)
+        law = jax.tree.map(cast, law)
+        V0, A_c, muV, tk, dtype = cast(V0), cast(A_c), cast(muV), cast(tk), work
     x, wq = _gauss_legendre(n, dtype)
     # (the barrier keeps XLA from recomputing arccos at every node of a fused loop)
-    tk = jax.lax.optimization_barrier(jnp.arccos(V0 / A_c))
+    tk = jax.lax.optimization_barrier(tk)
     c1 = _cos_0_pi(tk * (x + 1) / 2)
     c2 = _cos_0_pi(tk + (jnp.pi - tk) * (x + 1) / 2)
     # the node sums as matrix-vector products (faster than XLA's fused reductions here)
@@ -291,21 +301,45 @@ def _slide_parts(osc, A, n, dtype, muV):
     return ((osc.law(osc.V0 - A * c) - muV) * c) @ jnp.full((n,), 1 / n, dtype)
 
 
-def rate_sign_parts(osc, a, n_nodes, branch):
+def _alias_bound(osc, A, n, dtype):
+    r"""A bound of |trapezoid - closed form| of the exponential law's sliding average: the
+    `n`-point trapezoid rule adds $\gamma \sum_{k \ge 1} (I_{kn-1} + I_{kn+1})(\alpha A)$ to
+    $\gamma I_1(\alpha A)$, at most $4 \gamma I_{n-1}$ while $\alpha A \le n/2$, with
+    $I_\nu(x) \le (x/2)^\nu e^{x^2/(4(\nu+1))} / \nu!$ (infinite beyond)."""
+    law = osc.law
+    x = jnp.abs(law.alpha) * A
+    nu = n - 1
+    log_i = nu * jnp.log(x / 2) + x**2 / (4 * (nu + 1)) - math.lgamma(nu + 1)
+    gamma = jnp.abs(law.dmu) * jnp.exp(-law.alpha * osc.V0)
+    return jnp.where(x <= n / 2, 4 * gamma * jnp.exp(log_i), jnp.inf).astype(dtype)
+
+
+def rate_sign_parts(osc, a, n_nodes, branch, work=None):
     """`(v, bound)` for one amplitude `a > 0`: `v` is within `bound` of the value of
     `_rate_scalar(osc, a, "quadrature", n_nodes, None, branch)`, so where `|v| > bound` the
-    two have the same sign. `branch="cross"` needs `a > V0`; `"both"` picks the branch as the
-    quadrature does."""
+    two have the same sign. `branch="cross"` needs `a > V0`, `"slide"` `a <= V0` (the same
+    as `"both"` there, for the exponential law from the closed form); `"both"` picks the
+    branch as the quadrature does. `work` (a dtype, `"cross"` only) evaluates the node sums
+    in that precision, with the bound of that precision."""
     dtype = jnp.result_type(a, dtype_of(osc))
     muV = osc.law(osc.V0)
     damp = -osc.D * a
+    alias = jnp.zeros((), dtype)
+    sums = dtype
     if branch == "cross":
-        fr = _cross_parts(osc, a, n_nodes, dtype, muV)
+        fr = _cross_parts(osc, a, n_nodes, dtype, muV, work).astype(dtype)
+        sums = dtype if work is None else work
+    elif branch == "slide" and isinstance(osc.law, ExponentialDecay):
+        fr = _friction_average_closed(osc, a, "closed", None)
+        alias = _alias_bound(osc, a, n_nodes, dtype)
+    elif branch == "slide":
+        fr = _slide_parts(osc, a, n_nodes, dtype, muV)
     else:
         sliding = a <= osc.V0
         sl = _slide_parts(osc, jnp.where(sliding, a, jnp.zeros_like(a)), n_nodes, dtype, muV)
         cr = _cross_parts(osc, jnp.where(sliding, 2 * osc.V0, a), n_nodes, dtype, muV)
         fr = jnp.where(sliding, sl, cr)
     eps = jnp.finfo(dtype).eps
-    bound = _sign_bound(osc, a, n_nodes, dtype, muV) + 4 * eps * (jnp.abs(damp) + jnp.abs(fr))
-    return damp + fr, bound
+    bound = _sign_bound(osc, a, n_nodes, sums, muV).astype(dtype)
+    bound = bound + 4 * eps * (jnp.abs(damp) + jnp.abs(fr))
+    return damp + fr, bound + alias

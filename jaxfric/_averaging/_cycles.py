@@ -64,32 +64,60 @@ def _validity_code(A, V0, R):
     return jnp.where(A < V0, VALID, jnp.where(A < R, TOUCHES_STICK, OUTSIDE_STICK_SLIP))
 
 
-def _brackets(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, relative=None):
+def _brackets(
+    osc,
+    lo,
+    hi,
+    method,
+    n_nodes,
+    n_terms,
+    n_scan,
+    n_max,
+    relative=None,
+    n_part=None,
+    bisect=True,
+    exact=False,
+):
     """Brackets `(a, b)` of the first `n_max` roots of g(A)/A in [lo, hi] (sign-change scan
     and 12 bisections), whether each holds a root, and the number of sign changes; see
-    `_solve_amplitudes`."""
+    `_solve_amplitudes`. `n_part` (static) scans only the first `n_part` points of the grid:
+    where that part has `n_max` sign changes, the results are those of the whole scan.
+    `bisect=False` returns the scan's brackets `(a0, b0)`, and `fa`, a value with the sign of
+    g at `a0`, before the bisection (`_bisect`) instead, and whether a sign of the scan is
+    uncertain (see `rate_sign_parts`; the caller then scans again with `exact=True`, which
+    evaluates the quadrature itself)."""
     dtype = dtype_of(osc)
     lo = jnp.asarray(lo, dtype)
     hi = jnp.asarray(hi, dtype)
     h = lambda a: _rate_scalar(osc, a, method, n_nodes, n_terms) / a
     grid = lo + (hi - lo) * jnp.linspace(0.0, 1.0, n_scan, dtype=dtype)
-    fast = relative is not None and method == "quadrature" and has_fast_signs(osc.law)
+    n_part = n_scan if n_part is None else min(int(n_part), n_scan)
+    fast = relative is not None and method == "quadrature" and has_fast_signs(osc.law) and not exact
+    unsure = jnp.zeros((), bool)
     if relative is not None and method == "quadrature":
         rel = relative[0] + (relative[1] - relative[0]) * np.linspace(0.0, 1.0, n_scan)
         # A / V0 equals rel to rounding; the margin keeps points next to V0 on the safe path
-        k1 = int(np.searchsorted(rel, 1.0 - 1e-6))
-        k2 = int(np.searchsorted(rel, 1.0 + 1e-6))
+        k1 = min(int(np.searchsorted(rel, 1.0 - 1e-6)), n_part)
+        k2 = min(int(np.searchsorted(rel, 1.0 + 1e-6)), n_part)
         side = lambda branch: lambda a: _rate_scalar(osc, a, method, n_nodes, n_terms, branch) / a
-        if fast:
+        beyond = grid[k2:n_part]
+        if fast and beyond.size:
             # beyond V0 only the signs are needed (below): certain ones from the cheap sums,
             # the quadrature itself where a value is within its bound of zero
-            v, bound = jax.vmap(lambda a: rate_sign_parts(osc, a, n_nodes, "cross"))(grid[k2:])
-            cross = _certain_signs(v, bound, side("cross"), grid[k2:])
+            # (in single precision where that only costs a few more uncertain signs)
+            work = jnp.float32 if not bisect and dtype == jnp.float64 else None
+            cross, bound = jax.vmap(lambda a: rate_sign_parts(osc, a, n_nodes, "cross", work))(
+                beyond
+            )
+            if bisect:
+                cross = _certain_signs(cross, bound, side("cross"), beyond)
+            else:
+                unsure = jnp.any(~(jnp.abs(cross) > bound))
         else:
-            cross = jax.vmap(side("cross"))(grid[k2:])
+            cross = jax.vmap(side("cross"))(beyond)
         hv = jnp.concatenate([jax.vmap(side("slide"))(grid[:k1]), jax.vmap(h)(grid[k1:k2]), cross])
     else:
-        hv = jax.vmap(h)(grid)
+        hv = jax.vmap(h)(grid[:n_part])
     # (only the signs of `hv` and of the bisection values below enter the results)
     s = jnp.sign(hv)
     change = (s[:-1] * s[1:] < 0) | ((s[1:] == 0) & (s[:-1] != 0))
@@ -98,25 +126,40 @@ def _brackets(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, relative=Non
     found = jnp.arange(n_max) < count
     a0, b0 = grid[idx], grid[idx + 1]
     fa = hv[idx]
-
-    if fast:
-
-        def values(m):
-            v, bound = jax.vmap(lambda a: rate_sign_parts(osc, a, n_nodes, "both"))(m)
-            return _certain_signs(v, bound, h, m)
-
-    else:
-        values = jax.vmap(h)
-
-    def bisect(_, carry):
-        a, b, fa = carry
-        m = (a + b) / 2
-        fm = values(m)
-        left = jnp.sign(fm) == jnp.sign(fa)
-        return jnp.where(left, m, a), jnp.where(left, b, m), jnp.where(left, fm, fa)
-
-    a, b, _ = jax.lax.fori_loop(0, 12, bisect, (a0, b0, fa))
+    if not bisect:
+        return a0, b0, fa, found, count, unsure
+    side = "both" if fast else None
+    a, b = _bisect(osc, a0, b0, fa, method, n_nodes, n_terms, side)
     return a, b, found, count
+
+
+def _bisect(osc, a, b, fa, method, n_nodes, n_terms, side=None, certain=True):
+    """12 bisections of the brackets `(a, b)` (1-D) of g(A)/A, `fa` a value with the sign
+    at `a`. They use only signs of g: `side` (static) takes them from `rate_sign_parts`
+    (`"slide"` for brackets at or below V0, `"cross"` above V0, `"both"` either), `None`
+    from the quadrature itself. `certain=False` returns, with `(a, b)`, whether a sign was
+    uncertain (the caller then bisects again with `side=None`) instead of evaluating the
+    quadrature there (a loop in the kernel, which costs more than the bisection)."""
+    h = lambda a: _rate_scalar(osc, a, method, n_nodes, n_terms) / a
+
+    def values(m):
+        if side is None:
+            return jax.vmap(h)(m), jnp.zeros((), bool)
+        v, bound = jax.vmap(lambda a: rate_sign_parts(osc, a, n_nodes, side))(m)
+        if certain:
+            return _certain_signs(v, bound, h, m), jnp.zeros((), bool)
+        return v, jnp.any(~(jnp.abs(v) > bound))
+
+    def step(_, carry):
+        a, b, fa, unsure = carry
+        m = (a + b) / 2
+        fm, u = values(m)
+        left = jnp.sign(fm) == jnp.sign(fa)
+        new = jnp.where(left, m, a), jnp.where(left, b, m), jnp.where(left, fm, fa)
+        return *new, unsure | u
+
+    a, b, _, unsure = jax.lax.fori_loop(0, 12, step, (a, b, fa, jnp.zeros((), bool)))
+    return (a, b) if certain else (a, b, unsure)
 
 
 def _solve_amplitudes(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, relative=None):

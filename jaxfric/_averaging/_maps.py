@@ -41,6 +41,7 @@ from ._common import (
 )
 from ._cubic import friction_planes, FrictionPlanes, K_from_k
 from ._cycles import (
+    _bisect,
     _brackets,
     _polish,
     _solve_amplitudes,
@@ -88,13 +89,35 @@ def _map_point(osc, bounds, method, n_nodes, n_terms, n_scan, n_max, relative):
     return roots, slopes, found, _K1(osc), osc.V0, _stick_slip_radius(osc)
 
 
-def _bracket_point(osc, bounds, method, n_nodes, n_terms, n_scan, n_max, relative):
-    """The first part of `_map_point`: the root brackets (traceable)."""
+def _scan_point(osc, bounds, method, n_nodes, n_terms, n_scan, n_max, relative, n_part, exact):
+    """The first part of `_map_point`: the brackets of the scan (before the bisection), the
+    number of sign changes of its first `n_part` points, and whether a sign was uncertain
+    (traceable)."""
     lo_rel, hi_rel = bounds
-    a, b, found, _ = _brackets(
-        osc, lo_rel * osc.V0, hi_rel * osc.V0, method, n_nodes, n_terms, n_scan, n_max, relative
+    a0, b0, fa, found, count, unsure = _brackets(
+        osc,
+        lo_rel * osc.V0,
+        hi_rel * osc.V0,
+        method,
+        n_nodes,
+        n_terms,
+        n_scan,
+        n_max,
+        relative,
+        n_part,
+        bisect=False,
+        exact=exact,
     )
-    return a, b, found, _K1(osc), osc.V0, _stick_slip_radius(osc)
+    return a0, b0, fa, found, count, unsure, _K1(osc), osc.V0, _stick_slip_radius(osc)
+
+
+def _bisect_lane(batch, _, method, n_nodes, n_terms, side):
+    """The bisection of one bracket, and whether a sign was uncertain (traceable)."""
+    osc, a0, b0, fa = batch
+    a, b, unsure = _bisect(
+        osc, a0[None], b0[None], fa[None], method, n_nodes, n_terms, side, certain=False
+    )
+    return a[0], b[0], unsure
 
 
 def _polish_point(batch, bounds, method, n_nodes, n_terms, max_steps):
@@ -133,23 +156,65 @@ def _on_grid(osc, updates, grid_shape, lo_rel, hi_rel, method, n_nodes, n_terms,
 
 
 def _on_points_split(flat, bounds, statics, cost):
-    """`map_points(_map_point, ...)` in two passes with the same results: the brackets of
-    every point (they depend only on signs of g, see `_brackets`, so their chunks can be
-    large), then Newton and the slopes only at the points with a root, in chunks of the size
-    `_map_point` gets (Newton's values depend on it in the last bit). Newton runs a few steps
-    first and again with its full step budget where a bracket needs more (rarely: the slowest
-    bracket of a chunk sets how long the whole chunk iterates)."""
-    method, n_nodes, n_terms, n_scan, n_max, _ = statics
+    """`map_points(_map_point, ...)` in passes with the same results. The brackets depend
+    only on signs of g (see `_brackets`), so their chunks can be large; they come from the
+    scan up to a few points past V0 first, and from the whole scan only at the points where
+    that part has fewer than `n_max` sign changes. Newton and the slopes then run only at the
+    points with a root, in chunks of the size `_map_point` gets (Newton's values depend on it
+    in the last bit), a few steps first and again with the full step budget where a bracket
+    needs more (rarely; the slowest bracket of a chunk sets how long the chunk iterates)."""
+    method, n_nodes, n_terms, n_scan, n_max, (lo_rel, hi_rel) = statics
     n = int(jax.tree.leaves(flat)[0].shape[0])
     size = chunk_size(n, cost)
-    a, b, found, K1, V0, R = map_points(
-        _bracket_point, flat, bounds, statics, cost=int(n_scan) * int(n_nodes)
-    )
-    a, b, found = np.asarray(a), np.asarray(b), np.asarray(found)
+    rel = lo_rel + (hi_rel - lo_rel) * np.linspace(0.0, 1.0, n_scan)
+    n_part = min(int(np.searchsorted(rel, 1.0 + 1e-6)) + 8, n_scan)
+    scan_cost = int(n_scan) * int(n_nodes)
+
+    def scan(points, n_part, exact):
+        sub = jax.tree.map(lambda x: np.asarray(x)[points], flat)
+        out = map_points(_scan_point, sub, bounds, (*statics, n_part, exact), cost=scan_cost)
+        return [np.array(x) for x in out]
+
+    a, b, fa, found, count, unsure, K1, V0, R = scan(slice(None), n_part, False)
+    # the whole scan where the first part has too few sign changes, and then the scan with
+    # the quadrature's own values where a sign was uncertain
+    for exact in (False, True):
+        pick = unsure if exact else (count < n_max) & (n_part < n_scan)
+        points = np.nonzero(pick)[0]
+        if points.size:
+            out = scan(points, n_scan, exact)
+            for full, part in zip((a, b, fa, found, count, unsure), out):
+                full[points] = part
+    # the bisections of the brackets with a root, by the side of V0 they lie on (the signs
+    # of one side cost much less than those of both); again with the quadrature's own
+    # values where a sign was uncertain
+    point, root = np.nonzero(found)
+    V0_lane = V0[point]
+    a_lane, b_lane = a[point, root], b[point, root]
+    todo = [
+        ("slide", np.nonzero(b_lane <= V0_lane)[0]),
+        ("cross", np.nonzero(a_lane > V0_lane)[0]),
+        ("both", np.nonzero((a_lane <= V0_lane) & (b_lane > V0_lane))[0]),
+    ]
+    while todo:
+        side, i = todo.pop(0)
+        if i.size == 0:
+            continue
+        p, r = point[i], root[i]
+        sub = jax.tree.map(lambda x: np.asarray(x)[p], flat)
+        lanes = (sub, a[p, r], b[p, r], fa[p, r])
+        ab, bb, unsure = map_points(
+            _bisect_lane, lanes, None, (method, n_nodes, n_terms, side), cost=1024
+        )
+        unsure = np.asarray(unsure)
+        a[p[~unsure], r[~unsure]] = np.asarray(ab)[~unsure]
+        b[p[~unsure], r[~unsure]] = np.asarray(bb)[~unsure]
+        if side is not None:
+            todo.append((None, i[unsure]))
     roots = np.full(a.shape, np.nan, a.dtype)
     slopes = np.full(a.shape, np.nan, a.dtype)
     todo = np.nonzero(found.any(axis=1))[0]
-    for max_steps in (8, 64):
+    for max_steps in (4, 64):
         if todo.size == 0:
             break
         sub = jax.tree.map(lambda x: np.asarray(x)[todo], flat)
@@ -164,7 +229,7 @@ def _on_points_split(flat, bounds, statics, cost):
         roots[todo[stopped]] = np.asarray(r)[stopped]
         slopes[todo[stopped]] = np.asarray(s)[stopped]
         todo = todo[~stopped]
-    return jnp.asarray(roots), jnp.asarray(slopes), jnp.asarray(found), K1, V0, R
+    return tuple(jax.device_put(x) for x in (roots, slopes, found, K1, V0, R))
 
 
 def _relative_range(caller, relative_amplitude_range, amplitude_range) -> tuple[float, float]:
