@@ -318,8 +318,8 @@ def rate_sign_parts(osc, a, n_nodes, branch, work=None):
     """`(v, bound)` for one amplitude `a > 0`: `v` is within `bound` of the value of
     `_rate_scalar(osc, a, "quadrature", n_nodes, None, branch)`, so where `|v| > bound` the
     two have the same sign. `branch="cross"` needs `a > V0`, `"slide"` `a <= V0` (the same
-    as `"both"` there, for the exponential law from the closed form); `"both"` picks the
-    branch as the quadrature does. `work` (a dtype, `"cross"` only) evaluates the node sums
+    as `"both"` there); `"both"` picks the branch as the quadrature does (below V0, for the
+    exponential law, from the closed form with the trapezoid's aliasing bound). `work` (a dtype, `"cross"` only) evaluates the node sums
     in that precision, with the bound of that precision."""
     dtype = jnp.result_type(a, dtype_of(osc))
     muV = osc.law(osc.V0)
@@ -336,7 +336,12 @@ def rate_sign_parts(osc, a, n_nodes, branch, work=None):
         fr = _slide_parts(osc, a, n_nodes, dtype, muV)
     else:
         sliding = a <= osc.V0
-        sl = _slide_parts(osc, jnp.where(sliding, a, jnp.zeros_like(a)), n_nodes, dtype, muV)
+        a_sl = jnp.where(sliding, a, jnp.zeros_like(a))
+        if isinstance(osc.law, ExponentialDecay):
+            sl = _friction_average_closed(osc, a_sl, "closed", None)
+            alias = jnp.where(sliding, _alias_bound(osc, a_sl, n_nodes, dtype), 0.0)
+        else:
+            sl = _slide_parts(osc, a_sl, n_nodes, dtype, muV)
         cr = _cross_parts(osc, jnp.where(sliding, 2 * osc.V0, a), n_nodes, dtype, muV)
         fr = jnp.where(sliding, sl, cr)
     eps = jnp.finfo(dtype).eps

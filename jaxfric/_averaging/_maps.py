@@ -112,7 +112,8 @@ def _scan_point(osc, bounds, method, n_nodes, n_terms, n_scan, n_max, relative, 
 
 
 def _bisect_lane(batch, _, method, n_nodes, n_terms, side):
-    """The bisection of one bracket, and whether a sign was uncertain (traceable)."""
+    """The bisection of one bracket, and whether a sign was uncertain (traceable; never with
+    `side=None`, the quadrature's own values)."""
     osc, a0, b0, fa = batch
     a, b, unsure = _bisect(
         osc, a0[None], b0[None], fa[None], method, n_nodes, n_terms, side, certain=False
@@ -185,32 +186,23 @@ def _on_points_split(flat, bounds, statics, cost):
             out = scan(points, n_scan, exact)
             for full, part in zip((a, b, fa, found, count, unsure), out):
                 full[points] = part
-    # the bisections of the brackets with a root, by the side of V0 they lie on (the signs
-    # of one side cost much less than those of both); again with the quadrature's own
-    # values where a sign was uncertain
+    # the bisections of the brackets with a root; again with the quadrature's own values
+    # where a sign was uncertain
     point, root = np.nonzero(found)
-    V0_lane = V0[point]
-    a_lane, b_lane = a[point, root], b[point, root]
-    todo = [
-        ("slide", np.nonzero(b_lane <= V0_lane)[0]),
-        ("cross", np.nonzero(a_lane > V0_lane)[0]),
-        ("both", np.nonzero((a_lane <= V0_lane) & (b_lane > V0_lane))[0]),
-    ]
-    while todo:
-        side, i = todo.pop(0)
-        if i.size == 0:
-            continue
-        p, r = point[i], root[i]
-        sub = jax.tree.map(lambda x: np.asarray(x)[p], flat)
-        lanes = (sub, a[p, r], b[p, r], fa[p, r])
-        ab, bb, unsure = map_points(
-            _bisect_lane, lanes, None, (method, n_nodes, n_terms, side), cost=1024
+    for side in ("both", None):
+        if point.size == 0:
+            break
+        sub = jax.tree.map(lambda x: np.asarray(x)[point], flat)
+        lanes = (sub, a[point, root], b[point, root], fa[point, root])
+        ab, bb, unsure = (
+            np.asarray(x)
+            for x in map_points(
+                _bisect_lane, lanes, None, (method, n_nodes, n_terms, side), cost=1024
+            )
         )
-        unsure = np.asarray(unsure)
-        a[p[~unsure], r[~unsure]] = np.asarray(ab)[~unsure]
-        b[p[~unsure], r[~unsure]] = np.asarray(bb)[~unsure]
-        if side is not None:
-            todo.append((None, i[unsure]))
+        a[point[~unsure], root[~unsure]] = ab[~unsure]
+        b[point[~unsure], root[~unsure]] = bb[~unsure]
+        point, root = point[unsure], root[unsure]
     roots = np.full(a.shape, np.nan, a.dtype)
     slopes = np.full(a.shape, np.nan, a.dtype)
     todo = np.nonzero(found.any(axis=1))[0]
