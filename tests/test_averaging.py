@@ -443,6 +443,33 @@ def test_stability_map_exponential(paper):
     assert not np.any(np.asarray(sm.cycle_stable)[valid])
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("law", ["exponential", "rational"])
+def test_maps_from_signs_equal_quadrature(paper, law, monkeypatch):
+    """The maps' cycle search takes the signs of g from cheap sums with an error bound, in
+    passes (`_maps._on_points_split`); its results are those of the quadrature itself, bit
+    for bit, on a grid whose cycles reach V0 and beyond (where the quadrature drops)."""
+    from jaxfric._averaging import _cycles, _maps
+
+    osc = paper
+    if law == "rational":
+        osc = jf.BeltOscillator.paper_example(D=0.04, law=jf.RationalDecay(0.25, 0.15, 2.0))
+    x, y = ("D", jnp.linspace(0.0, 0.1, 4)), ("alpha", jnp.linspace(0.1, 10.0, 4))
+    values = jnp.linspace(0.0, 0.06, 16)
+
+    def results():
+        sm = jf.stability_map(osc, x, y)
+        bd = jf.averaged_bifurcation_diagram(osc, "D", values, max_cycles=3)
+        return [np.asarray(v) for v in (sm.cycle_amplitude, sm.cycle_stable, bd.amplitudes)]
+
+    fast = results()
+    monkeypatch.setattr(_maps, "has_fast_signs", lambda law: False)
+    monkeypatch.setattr(_cycles, "has_fast_signs", lambda law: False)
+    for got, want in zip(fast, results()):
+        np.testing.assert_array_equal(got, want)
+    assert np.isfinite(fast[0]).sum() >= 4 and np.isfinite(fast[2]).sum() >= 8
+
+
 def test_float32_dtype(paper):
     osc32 = jax.tree.map(
         lambda x: jnp.asarray(x, jnp.float32) if isinstance(x, jax.Array) else x, paper
