@@ -263,15 +263,17 @@ def has_fast_signs(law) -> bool:
 
 def _sign_bound(osc, A, n, dtype, muV):
     """A bound of the distance between the quadrature's value of the friction average at `A`
-    and the value of `_cross_parts` / `_slide_parts`: both sums of `n` terms round (at most
-    `|mu - mu(V0)| <= |mu_inf| + |dmu| + |mu(V0)|` each), and the cosines of `_cross_parts`
-    differ from the library's by a few units of the last place, which moves a term by at
-    most `alpha |dmu| A` times as much; in a lower precision `dtype` the inputs round too,
-    by the same relative amount (the kink angle, ill-conditioned near V0, is computed in the
-    full precision). The factor 16 is a margin."""
+    and the value of `_cross_parts` / `_slide_parts`. Each sum has `n` terms of size at most
+    `|mu - mu(V0)| <= |mu_inf| + |dmu| + |mu(V0)|`: a term rounds by a few units of the last
+    place of that size (mu, the difference, the product), the sum by at most `n` units; the
+    cosines of `_cross_parts` differ from the library's by a few units, which moves a term
+    by at most `alpha |dmu| A` times as much (|mu'| <= alpha |dmu|); in a lower precision
+    `dtype` the inputs round too, by the same relative amount (the kink angle, ill-conditioned
+    near V0, is computed in the full precision). Twice that for the two sums, and a margin
+    of 2."""
     law = osc.law
     size = jnp.abs(law.mu_inf) + jnp.abs(law.dmu) + 2 * jnp.abs(muV)
-    return 16 * (n + 16) * jnp.finfo(dtype).eps * (size + jnp.abs(law.alpha * law.dmu) * A)
+    return 4 * (n + 16) * jnp.finfo(dtype).eps * (size + jnp.abs(law.alpha * law.dmu) * A)
 
 
 def _cross_parts(osc, A_c, n, dtype, muV, work=None):

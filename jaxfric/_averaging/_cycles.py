@@ -104,15 +104,24 @@ def _brackets(
         if fast and beyond.size:
             # beyond V0 only the signs are needed (below): certain ones from the cheap sums,
             # the quadrature itself where a value is within its bound of zero
-            # (in single precision where that only costs a few more uncertain signs)
             work = jnp.float32 if not bisect and dtype == jnp.float64 else None
-            cross, bound = jax.vmap(lambda a: rate_sign_parts(osc, a, n_nodes, "cross", work))(
-                beyond
+            fast_cross = lambda work: jax.vmap(
+                lambda a: rate_sign_parts(osc, a, n_nodes, "cross", work)
             )
+            cross, bound = fast_cross(work)(beyond)
             if bisect:
                 cross = _certain_signs(cross, bound, side("cross"), beyond)
             else:
-                unsure = jnp.any(~(jnp.abs(cross) > bound))
+                loose = ~(jnp.abs(cross) > bound)
+                if work is not None:
+                    # the sums in single precision, and again in full precision at the first
+                    # few values they leave uncertain (they do near a root just past V0)
+                    (j,) = jnp.nonzero(loose, size=4, fill_value=0)
+                    v, bd = fast_cross(None)(beyond[j])
+                    fixed = loose[j] & (jnp.abs(v) > bd)
+                    cross = cross.at[j].set(jnp.where(fixed, v, cross[j]))
+                    loose = loose.at[j].set(loose[j] & ~fixed)
+                unsure = jnp.any(loose)
         else:
             cross = jax.vmap(side("cross"))(beyond)
         hv = jnp.concatenate([jax.vmap(side("slide"))(grid[:k1]), jax.vmap(h)(grid[k1:k2]), cross])

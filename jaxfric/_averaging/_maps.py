@@ -168,7 +168,9 @@ def _on_points_split(flat, bounds, statics, cost):
     n = int(jax.tree.leaves(flat)[0].shape[0])
     size = chunk_size(n, cost)
     rel = lo_rel + (hi_rel - lo_rel) * np.linspace(0.0, 1.0, n_scan)
-    n_part = min(int(np.searchsorted(rel, 1.0 + 1e-6)) + 8, n_scan)
+    # (one cycle, as in stability_map, is mostly found just past V0 if at all; more cycles
+    # rarely are, so a diagram scans the whole range at once: one kernel less to compile)
+    n_part = min(int(np.searchsorted(rel, 1.0 + 1e-6)) + 8, n_scan) if n_max == 1 else n_scan
     scan_cost = int(n_scan) * int(n_nodes)
 
     def scan(points, n_part, exact):
@@ -206,7 +208,8 @@ def _on_points_split(flat, bounds, statics, cost):
     roots = np.full(a.shape, np.nan, a.dtype)
     slopes = np.full(a.shape, np.nan, a.dtype)
     todo = np.nonzero(found.any(axis=1))[0]
-    for max_steps in (4, 64):
+    # a few chunks go at once with the full budget (one kernel less to compile)
+    for max_steps in (4, 64) if todo.size > 8 * size else (64,):
         if todo.size == 0:
             break
         sub = jax.tree.map(lambda x: np.asarray(x)[todo], flat)
