@@ -112,8 +112,8 @@ def _scan_point(osc, bounds, method, n_nodes, n_terms, n_scan, n_max, relative, 
 
 
 def _bisect_lane(batch, _, method, n_nodes, n_terms, side):
-    """The bisection of one bracket, and whether a sign was uncertain (traceable; never with
-    `side=None`, the quadrature's own values)."""
+    """The bisection of one bracket, and whether a sign was uncertain (traceable; `side=None`
+    bisects with the quadrature's own values, never uncertain)."""
     osc, a0, b0, fa = batch
     a, b, unsure = _bisect(
         osc, a0[None], b0[None], fa[None], method, n_nodes, n_terms, side, certain=False
