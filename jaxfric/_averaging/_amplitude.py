@@ -229,3 +229,124 @@ def rate(osc, A, method, n_nodes, n_terms):
 def rate_slope(osc, A, method, n_nodes, n_terms):
     """dg/dA for an oscillator or a batch (no input checks)."""
     return _evaluate(_slope_point, _slope_all, osc, A, method, n_nodes, n_terms)
+
+
+# ----------------------------------------------------------------------------- signs of g(A)
+# The cycle search uses the values of g on its scan grid and at its bisection points only
+# through their signs. The functions below give those signs at a fraction of the cost of the
+# quadrature: the same sums, but with a polynomial cosine (XLA's float64 cosine dominates the
+# cost of the crossing branch), together with a bound on how far the value can be from the
+# value the quadrature computes; a sign is certain where the value exceeds its bound, and the
+# caller evaluates the quadrature itself where it does not.
+
+
+def _cos_0_pi(t):
+    """cos(t) for t in [0, pi], as -sin(t - pi/2) by its Taylor polynomial (error below the
+    rounding of t's precision on the whole interval; vectorises, unlike the library
+    cosine)."""
+    s = t - np.asarray(np.pi / 2, t.dtype)
+    s2 = s * s
+    # p(s^2) = sin(s) / s up to the term s^(top - 1); the remainder is (pi/2)^(top+2)/(top+2)!
+    top = 21 if t.dtype == jnp.float64 else 13
+    p = jnp.full_like(s, (-1.0) ** ((top - 1) // 2) / math.factorial(top))
+    for k in range(top - 2, 0, -2):
+        p = p * s2 + np.asarray((-1.0) ** ((k - 1) // 2) / math.factorial(k), t.dtype)
+    return -s * p
+
+
+def has_fast_signs(law) -> bool:
+    """Whether `rate_sign_parts` supports the law: it needs bounds of mu and mu' for w >= 0,
+    which the exponential and rational laws give (mu between mu_inf and mu_inf + dmu,
+    |mu'| <= alpha |dmu|)."""
+    return isinstance(law, (ExponentialDecay, RationalDecay))
+
+
+def _sign_bound(osc, A, n, dtype, muV):
+    """A bound of the distance between the quadrature's value of the friction average at `A`
+    and the value of `_cross_parts` / `_slide_parts`. Each sum has `n` terms of size at most
+    `|mu - mu(V0)| <= |mu_inf| + |dmu| + |mu(V0)|`: a term rounds by a few units of the last
+    place of that size (mu, the difference, the product), the sum by at most `n` units; the
+    cosines of `_cross_parts` differ from the library's by a few units, which moves a term
+    by at most `alpha |dmu| A` times as much (|mu'| <= alpha |dmu|); in a lower precision
+    `dtype` the inputs round too, by the same relative amount (the kink angle, ill-conditioned
+    near V0, is computed in the full precision). Twice that for the two sums, and a margin
+    of 2."""
+    law = osc.law
+    size = jnp.abs(law.mu_inf) + jnp.abs(law.dmu) + 2 * jnp.abs(muV)
+    return 4 * (n + 16) * jnp.finfo(dtype).eps * (size + jnp.abs(law.alpha * law.dmu) * A)
+
+
+def _cross_parts(osc, A_c, n, dtype, muV, work=None):
+    """`_cross_average` with the polynomial cosine (see `_sign_bound`), evaluated in the
+    precision `work` if given (the kink angle in `dtype`: it is ill-conditioned near V0)."""
+    law, V0 = osc.law, osc.V0
+    tk = jnp.arccos(V0 / A_c)
+    if work is not None:
+        cast = lambda x: jnp.asarray(x).astype(work)
+        law = jax.tree.map(cast, law)
+        V0, A_c, muV, tk, dtype = cast(V0), cast(A_c), cast(muV), cast(tk), work
+    x, wq = _gauss_legendre(n, dtype)
+    # (the barrier keeps XLA from recomputing arccos at every node of a fused loop)
+    tk = jax.lax.optimization_barrier(tk)
+    c1 = _cos_0_pi(tk * (x + 1) / 2)
+    c2 = _cos_0_pi(tk + (jnp.pi - tk) * (x + 1) / 2)
+    # the node sums as matrix-vector products (faster than XLA's fused reductions here)
+    p1 = tk / 2 * (((-law(A_c * c1 - V0) - muV) * c1) @ wq)  # w < 0: F = -mu(|w|)
+    p2 = (jnp.pi - tk) / 2 * (((law(V0 - A_c * c2) - muV) * c2) @ wq)
+    return (p1 + p2) / jnp.pi
+
+
+def _slide_parts(osc, A, n, dtype, muV):
+    """`_slide_average` as a matrix-vector product (see `_sign_bound`)."""
+    t = jnp.arange(n, dtype=dtype) * (2 * jnp.pi / n)
+    c = jnp.cos(t)
+    return ((osc.law(osc.V0 - A * c) - muV) * c) @ jnp.full((n,), 1 / n, dtype)
+
+
+def _alias_bound(osc, A, n, dtype):
+    r"""A bound of |trapezoid - closed form| of the exponential law's sliding average: the
+    `n`-point trapezoid rule adds $\gamma \sum_{k \ge 1} (I_{kn-1} + I_{kn+1})(\alpha A)$ to
+    $\gamma I_1(\alpha A)$, at most $4 \gamma I_{n-1}$ while $\alpha A \le n/2$, with
+    $I_\nu(x) \le (x/2)^\nu e^{x^2/(4(\nu+1))} / \nu!$ (infinite beyond)."""
+    law = osc.law
+    x = jnp.abs(law.alpha) * A
+    nu = n - 1
+    log_i = nu * jnp.log(x / 2) + x**2 / (4 * (nu + 1)) - math.lgamma(nu + 1)
+    gamma = jnp.abs(law.dmu) * jnp.exp(-law.alpha * osc.V0)
+    return jnp.where(x <= n / 2, 4 * gamma * jnp.exp(log_i), jnp.inf).astype(dtype)
+
+
+def rate_sign_parts(osc, a, n_nodes, branch, work=None):
+    """`(v, bound)` for one amplitude `a > 0`: `v` is within `bound` of the value of
+    `_rate_scalar(osc, a, "quadrature", n_nodes, None, branch)`, so where `|v| > bound` the
+    two have the same sign. `branch="cross"` needs `a > V0`, `"slide"` `a <= V0` (the same
+    as `"both"` there); `"both"` picks the branch as the quadrature does (below V0, for the
+    exponential law, from the closed form with the trapezoid's aliasing bound). `work` (a dtype, `"cross"` only) evaluates the node sums
+    in that precision, with the bound of that precision."""
+    dtype = jnp.result_type(a, dtype_of(osc))
+    muV = osc.law(osc.V0)
+    damp = -osc.D * a
+    alias = jnp.zeros((), dtype)
+    sums = dtype
+    if branch == "cross":
+        fr = _cross_parts(osc, a, n_nodes, dtype, muV, work).astype(dtype)
+        sums = dtype if work is None else work
+    elif branch == "slide" and isinstance(osc.law, ExponentialDecay):
+        fr = _friction_average_closed(osc, a, "closed", None)
+        alias = _alias_bound(osc, a, n_nodes, dtype)
+    elif branch == "slide":
+        fr = _slide_parts(osc, a, n_nodes, dtype, muV)
+    else:
+        sliding = a <= osc.V0
+        a_sl = jnp.where(sliding, a, jnp.zeros_like(a))
+        if isinstance(osc.law, ExponentialDecay):
+            sl = _friction_average_closed(osc, a_sl, "closed", None)
+            alias = jnp.where(sliding, _alias_bound(osc, a_sl, n_nodes, dtype), 0.0)
+        else:
+            sl = _slide_parts(osc, a_sl, n_nodes, dtype, muV)
+        cr = _cross_parts(osc, jnp.where(sliding, 2 * osc.V0, a), n_nodes, dtype, muV)
+        fr = jnp.where(sliding, sl, cr)
+    eps = jnp.finfo(dtype).eps
+    bound = _sign_bound(osc, a, n_nodes, sums, muV).astype(dtype)
+    bound = bound + 4 * eps * (jnp.abs(damp) + jnp.abs(fr))
+    return damp + fr, bound + alias

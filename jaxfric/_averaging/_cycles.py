@@ -18,7 +18,7 @@ from .._checks import check_positive, is_concrete
 from .._enum import CYCLE_VALIDITY, EnumerationItem, LegacyValidity
 from .._oscillator import BeltOscillator
 from .._report import ResultModule, to_data
-from ._amplitude import _rate_scalar, rate, rate_slope
+from ._amplitude import _rate_scalar, has_fast_signs, rate, rate_sign_parts, rate_slope
 from ._common import (
     batch_shape,
     check_method,
@@ -64,33 +64,70 @@ def _validity_code(A, V0, R):
     return jnp.where(A < V0, VALID, jnp.where(A < R, TOUCHES_STICK, OUTSIDE_STICK_SLIP))
 
 
-def _solve_amplitudes(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, relative=None):
-    """Positive roots of g(A)/A in [lo, hi]: sign-change scan, bisection, Newton polish.
-
-    `relative=(lo_rel, hi_rel)` (static floats, `lo = lo_rel V0`, `hi = hi_rel V0`) tells on
-    which side of $V_0$ every scan point lies, so the quadrature evaluates only the formula of
-    that side there (the same values as evaluating both and selecting one).
-    """
+def _brackets(
+    osc,
+    lo,
+    hi,
+    method,
+    n_nodes,
+    n_terms,
+    n_scan,
+    n_max,
+    relative=None,
+    n_part=None,
+    bisect=True,
+    exact=False,
+):
+    """Brackets `(a, b)` of the first `n_max` roots of g(A)/A in [lo, hi] (sign-change scan
+    and 12 bisections), whether each holds a root, and the number of sign changes; see
+    `_solve_amplitudes`. `n_part` (static) scans only the first `n_part` points of the grid:
+    where that part has `n_max` sign changes, the results are those of the whole scan.
+    `bisect=False` returns the scan's brackets `(a0, b0)`, and `fa`, a value with the sign of
+    g at `a0`, before the bisection (`_bisect`) instead, and whether a sign of the scan is
+    uncertain (see `rate_sign_parts`; the caller then scans again with `exact=True`, which
+    evaluates the quadrature itself)."""
     dtype = dtype_of(osc)
     lo = jnp.asarray(lo, dtype)
     hi = jnp.asarray(hi, dtype)
     h = lambda a: _rate_scalar(osc, a, method, n_nodes, n_terms) / a
     grid = lo + (hi - lo) * jnp.linspace(0.0, 1.0, n_scan, dtype=dtype)
+    n_part = n_scan if n_part is None else min(int(n_part), n_scan)
+    fast = relative is not None and method == "quadrature" and has_fast_signs(osc.law) and not exact
+    unsure = jnp.zeros((), bool)
     if relative is not None and method == "quadrature":
         rel = relative[0] + (relative[1] - relative[0]) * np.linspace(0.0, 1.0, n_scan)
         # A / V0 equals rel to rounding; the margin keeps points next to V0 on the safe path
-        k1 = int(np.searchsorted(rel, 1.0 - 1e-6))
-        k2 = int(np.searchsorted(rel, 1.0 + 1e-6))
+        k1 = min(int(np.searchsorted(rel, 1.0 - 1e-6)), n_part)
+        k2 = min(int(np.searchsorted(rel, 1.0 + 1e-6)), n_part)
         side = lambda branch: lambda a: _rate_scalar(osc, a, method, n_nodes, n_terms, branch) / a
-        hv = jnp.concatenate(
-            [
-                jax.vmap(side("slide"))(grid[:k1]),
-                jax.vmap(h)(grid[k1:k2]),
-                jax.vmap(side("cross"))(grid[k2:]),
-            ]
-        )
+        beyond = grid[k2:n_part]
+        if fast and beyond.size:
+            # beyond V0 only the signs are needed (below): certain ones from the cheap sums,
+            # the quadrature itself where a value is within its bound of zero
+            work = jnp.float32 if not bisect and dtype == jnp.float64 else None
+            fast_cross = lambda work: jax.vmap(
+                lambda a: rate_sign_parts(osc, a, n_nodes, "cross", work)
+            )
+            cross, bound = fast_cross(work)(beyond)
+            if bisect:
+                cross = _certain_signs(cross, bound, side("cross"), beyond)
+            else:
+                loose = ~(jnp.abs(cross) > bound)
+                if work is not None:
+                    # the sums in single precision, and again in full precision at the first
+                    # few values they leave uncertain (they do near a root just past V0)
+                    (j,) = jnp.nonzero(loose, size=4, fill_value=0)
+                    v, bd = fast_cross(None)(beyond[j])
+                    fixed = loose[j] & (jnp.abs(v) > bd)
+                    cross = cross.at[j].set(jnp.where(fixed, v, cross[j]))
+                    loose = loose.at[j].set(loose[j] & ~fixed)
+                unsure = jnp.any(loose)
+        else:
+            cross = jax.vmap(side("cross"))(beyond)
+        hv = jnp.concatenate([jax.vmap(side("slide"))(grid[:k1]), jax.vmap(h)(grid[k1:k2]), cross])
     else:
-        hv = jax.vmap(h)(grid)
+        hv = jax.vmap(h)(grid[:n_part])
+    # (only the signs of `hv` and of the bisection values below enter the results)
     s = jnp.sign(hv)
     change = (s[:-1] * s[1:] < 0) | ((s[1:] == 0) & (s[:-1] != 0))
     count = jnp.sum(change)
@@ -98,15 +135,61 @@ def _solve_amplitudes(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, rela
     found = jnp.arange(n_max) < count
     a0, b0 = grid[idx], grid[idx + 1]
     fa = hv[idx]
+    if not bisect:
+        return a0, b0, fa, found, count, unsure
+    side = "both" if fast else None
+    a, b = _bisect(osc, a0, b0, fa, method, n_nodes, n_terms, side)
+    return a, b, found, count
 
-    def bisect(_, carry):
-        a, b, fa = carry
+
+def _bisect(osc, a, b, fa, method, n_nodes, n_terms, side=None, certain=True):
+    """12 bisections of the brackets `(a, b)` (1-D) of g(A)/A, `fa` a value with the sign
+    at `a`. They use only signs of g: `side` (static) takes them from `rate_sign_parts`
+    (`"slide"` for brackets at or below V0, `"cross"` above V0, `"both"` either), `None`
+    from the quadrature itself. `certain=False` returns, with `(a, b)`, whether a sign was
+    uncertain (the caller then bisects again with `side=None`) instead of evaluating the
+    quadrature there (a loop in the kernel, which costs more than the bisection)."""
+    h = lambda a: _rate_scalar(osc, a, method, n_nodes, n_terms) / a
+
+    def values(m):
+        if side is None:
+            return jax.vmap(h)(m), jnp.zeros((), bool)
+        v, bound = jax.vmap(lambda a: rate_sign_parts(osc, a, n_nodes, side))(m)
+        if certain:
+            return _certain_signs(v, bound, h, m), jnp.zeros((), bool)
+        return v, jnp.any(~(jnp.abs(v) > bound))
+
+    def step(_, carry):
+        a, b, fa, unsure = carry
         m = (a + b) / 2
-        fm = jax.vmap(h)(m)
+        fm, u = values(m)
         left = jnp.sign(fm) == jnp.sign(fa)
-        return jnp.where(left, m, a), jnp.where(left, b, m), jnp.where(left, fm, fa)
+        new = jnp.where(left, m, a), jnp.where(left, b, m), jnp.where(left, fm, fa)
+        return *new, unsure | u
 
-    a, b, _ = jax.lax.fori_loop(0, 12, bisect, (a0, b0, fa))
+    a, b, _, unsure = jax.lax.fori_loop(0, 12, step, (a, b, fa, jnp.zeros((), bool)))
+    return (a, b) if certain else (a, b, unsure)
+
+
+def _solve_amplitudes(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, relative=None):
+    """Positive roots of g(A)/A in [lo, hi]: sign-change scan, bisection, Newton polish.
+
+    `relative=(lo_rel, hi_rel)` (static floats, `lo = lo_rel V0`, `hi = hi_rel V0`) tells on
+    which side of $V_0$ every scan point lies, so the quadrature evaluates only the formula of
+    that side there (the same values as evaluating both and selecting one).
+    """
+    a, b, found, count = _brackets(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, relative)
+    roots, slopes, _ = _polish(osc, a, b, found, hi, method, n_nodes, n_terms)
+    return roots, slopes, found, count
+
+
+def _polish(osc, a, b, found, hi, method, n_nodes, n_terms, max_steps=64):
+    """Roots by Newton's method in the brackets `(a, b)` where `found` (the bracket's middle
+    where Newton fails), and the slopes g' there; and whether Newton stopped within
+    `max_steps` steps at every bracket (the iterations do not depend on `max_steps`)."""
+    dtype = dtype_of(osc)
+    hi = jnp.asarray(hi, dtype)
+    h = lambda a: _rate_scalar(osc, a, method, n_nodes, n_terms) / a
 
     def polish(a, b, real):
         # a bracket without a sign change (its root is discarded) gets the problem
@@ -118,19 +201,35 @@ def _solve_amplitudes(osc, lo, hi, method, n_nodes, n_terms, n_scan, n_max, rela
             optx.Newton(rtol=1e-13, atol=1e-15),
             mid,
             options=dict(lower=a, upper=b),
-            max_steps=64,
+            max_steps=max_steps,
             throw=False,
         )
         ok = sol.result == optx.RESULTS.successful
-        return jnp.where(ok, sol.value, mid)
+        stopped = sol.result != optx.RESULTS.nonlinear_max_steps_reached
+        return jnp.where(ok, sol.value, mid), stopped
 
-    roots = jax.vmap(polish)(a, b, found)
+    roots, stopped = jax.vmap(polish)(a, b, found)
     roots = jnp.where(found, roots, jnp.nan)
     slopes = jax.vmap(jax.grad(lambda a: _rate_scalar(osc, a, method, n_nodes, n_terms)))(
         jnp.where(found, roots, hi)
     )
     slopes = jnp.where(found, slopes, jnp.nan)
-    return roots, slopes, found, count
+    return roots, slopes, jnp.all(stopped)
+
+
+def _certain_signs(v, bound, exact, a):
+    """Values with the signs of `exact(a)` (1-D): `v` where `|v| > bound` (the sign of `v` is
+    then the sign of `exact`), `exact(a_i)` itself at the other points, one after another
+    (there are almost never any)."""
+    unsure = ~(jnp.abs(v) > bound)
+
+    def one(carry):
+        v, unsure = carry
+        i = jnp.argmax(unsure)
+        return v.at[i].set(exact(a[i])), unsure.at[i].set(False)
+
+    v, _ = jax.lax.while_loop(lambda c: jnp.any(c[1]), one, (v, unsure))
+    return v
 
 
 class AveragedCycle(ResultModule):

@@ -16,12 +16,13 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike
 
-from .._checks import check_positive
+from .._checks import check_positive, is_concrete
 from .._deprecated import warn_deprecated
 from .._enum import PORTRAIT, QUADRANT
 from .._friction import _float_array
 from .._oscillator import BeltOscillator
 from .._report import ResultModule
+from ._amplitude import has_fast_signs
 from ._common import (
     _is_curve,
     batch_shape,
@@ -31,6 +32,7 @@ from ._common import (
     check_osc,
     check_scalar,
     check_values,
+    chunk_size,
     dtype_of,
     flatten,
     map_points,
@@ -38,7 +40,14 @@ from ._common import (
     unflatten,
 )
 from ._cubic import friction_planes, FrictionPlanes, K_from_k
-from ._cycles import _solve_amplitudes, _stick_slip_radius, _validity_code
+from ._cycles import (
+    _bisect,
+    _brackets,
+    _polish,
+    _solve_amplitudes,
+    _stick_slip_radius,
+    _validity_code,
+)
 from ._hopf import extended_damping as _K1
 
 
@@ -80,6 +89,44 @@ def _map_point(osc, bounds, method, n_nodes, n_terms, n_scan, n_max, relative):
     return roots, slopes, found, _K1(osc), osc.V0, _stick_slip_radius(osc)
 
 
+def _scan_point(osc, bounds, method, n_nodes, n_terms, n_scan, n_max, relative, n_part, exact):
+    """The first part of `_map_point`: the brackets of the scan (before the bisection), the
+    number of sign changes of its first `n_part` points, and whether a sign was uncertain
+    (traceable)."""
+    lo_rel, hi_rel = bounds
+    a0, b0, fa, found, count, unsure = _brackets(
+        osc,
+        lo_rel * osc.V0,
+        hi_rel * osc.V0,
+        method,
+        n_nodes,
+        n_terms,
+        n_scan,
+        n_max,
+        relative,
+        n_part,
+        bisect=False,
+        exact=exact,
+    )
+    return a0, b0, fa, found, count, unsure, _K1(osc), osc.V0, _stick_slip_radius(osc)
+
+
+def _bisect_lane(batch, _, method, n_nodes, n_terms, side):
+    """The bisection of one bracket, and whether a sign was uncertain (traceable; `side=None`
+    bisects with the quadrature's own values, never uncertain)."""
+    osc, a0, b0, fa = batch
+    a, b, unsure = _bisect(
+        osc, a0[None], b0[None], fa[None], method, n_nodes, n_terms, side, certain=False
+    )
+    return a[0], b[0], unsure
+
+
+def _polish_point(batch, bounds, method, n_nodes, n_terms, max_steps):
+    """The second part of `_map_point`: roots and slopes in the brackets (traceable)."""
+    osc, a, b, found = batch
+    return _polish(osc, a, b, found, bounds[1] * osc.V0, method, n_nodes, n_terms, max_steps)
+
+
 def _on_grid(osc, updates, grid_shape, lo_rel, hi_rel, method, n_nodes, n_terms, n_scan, n_max):
     """`_map_point` at every point of `grid_shape` (after the batch shape of `osc`), with the
     parameters of `updates` (name -> array of `grid_shape`) set per point; in chunks."""
@@ -101,8 +148,83 @@ def _on_grid(osc, updates, grid_shape, lo_rel, hi_rel, method, n_nodes, n_terms,
     # few roots Newton barely resolves, at the quadrature's steep drop above V0)
     cost = int(n_scan) * (3 * int(n_nodes) if method in ("quadrature", "sliding") else 1)
     statics = (method, int(n_nodes), n_terms, int(n_scan), int(n_max), (lo_rel, hi_rel))
-    out = map_points(_map_point, flat, bounds, statics, cost=cost)
+    concrete = all(is_concrete(x) for x in jax.tree.leaves((flat, bounds)))
+    if not (method == "quadrature" and has_fast_signs(osc.law) and concrete):
+        out = map_points(_map_point, flat, bounds, statics, cost=cost)
+        return unflatten(out, shape)
+    out = _on_points_split(flat, bounds, statics, cost)
     return unflatten(out, shape)
+
+
+def _on_points_split(flat, bounds, statics, cost):
+    """`map_points(_map_point, ...)` in passes with the same results. The brackets depend
+    only on signs of g (see `_brackets`), so their chunks can be large; they come from the
+    scan up to a few points past V0 first, and from the whole scan only at the points where
+    that part has fewer than `n_max` sign changes. Newton and the slopes then run only at the
+    points with a root, in chunks of the size `_map_point` gets (Newton's values depend on it
+    in the last bit), a few steps first and again with the full step budget where a bracket
+    needs more (rarely; the slowest bracket of a chunk sets how long the chunk iterates)."""
+    method, n_nodes, n_terms, n_scan, n_max, (lo_rel, hi_rel) = statics
+    n = int(jax.tree.leaves(flat)[0].shape[0])
+    size = chunk_size(n, cost)
+    rel = lo_rel + (hi_rel - lo_rel) * np.linspace(0.0, 1.0, n_scan)
+    # (one cycle, as in stability_map, is mostly found just past V0 if at all; more cycles
+    # rarely are, so a diagram scans the whole range at once: one kernel less to compile)
+    n_part = min(int(np.searchsorted(rel, 1.0 + 1e-6)) + 8, n_scan) if n_max == 1 else n_scan
+    scan_cost = int(n_scan) * int(n_nodes)
+
+    def scan(points, n_part, exact):
+        sub = jax.tree.map(lambda x: np.asarray(x)[points], flat)
+        out = map_points(_scan_point, sub, bounds, (*statics, n_part, exact), cost=scan_cost)
+        return [np.array(x) for x in out]
+
+    a, b, fa, found, count, unsure, K1, V0, R = scan(slice(None), n_part, False)
+    # the whole scan where the first part has too few sign changes, and then the scan with
+    # the quadrature's own values where a sign was uncertain
+    for exact in (False, True):
+        pick = unsure if exact else (count < n_max) & (n_part < n_scan)
+        points = np.nonzero(pick)[0]
+        if points.size:
+            out = scan(points, n_scan, exact)
+            for full, part in zip((a, b, fa, found, count, unsure), out):
+                full[points] = part
+    # the bisections of the brackets with a root; again with the quadrature's own values
+    # where a sign was uncertain
+    point, root = np.nonzero(found)
+    for side in ("both", None):
+        if point.size == 0:
+            break
+        sub = jax.tree.map(lambda x: np.asarray(x)[point], flat)
+        lanes = (sub, a[point, root], b[point, root], fa[point, root])
+        ab, bb, unsure = (
+            np.asarray(x)
+            for x in map_points(
+                _bisect_lane, lanes, None, (method, n_nodes, n_terms, side), cost=1024
+            )
+        )
+        a[point[~unsure], root[~unsure]] = ab[~unsure]
+        b[point[~unsure], root[~unsure]] = bb[~unsure]
+        point, root = point[unsure], root[unsure]
+    roots = np.full(a.shape, np.nan, a.dtype)
+    slopes = np.full(a.shape, np.nan, a.dtype)
+    todo = np.nonzero(found.any(axis=1))[0]
+    # a few chunks go at once with the full budget (one kernel less to compile)
+    for max_steps in (4, 64) if todo.size > 8 * size else (64,):
+        if todo.size == 0:
+            break
+        sub = jax.tree.map(lambda x: np.asarray(x)[todo], flat)
+        r, s, stopped = map_points(
+            _polish_point,
+            (sub, a[todo], b[todo], found[todo]),
+            bounds,
+            (method, n_nodes, n_terms, max_steps),
+            size=size,
+        )
+        stopped = np.asarray(stopped) | (max_steps == 64)
+        roots[todo[stopped]] = np.asarray(r)[stopped]
+        slopes[todo[stopped]] = np.asarray(s)[stopped]
+        todo = todo[~stopped]
+    return tuple(jax.device_put(x) for x in (roots, slopes, found, K1, V0, R))
 
 
 def _relative_range(caller, relative_amplitude_range, amplitude_range) -> tuple[float, float]:
