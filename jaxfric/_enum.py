@@ -117,9 +117,11 @@ class _Meta(type(eqx.Enumeration)):
     def _index_of(cls, codes):
         """Item index of each integer code (-1 for unknown codes)."""
         table = cls._code_table()
-        codes = jnp.asarray(codes)
-        match = codes[..., None] == jnp.asarray(table)
-        return jnp.where(match.any(-1), jnp.argmax(match, -1), -1)
+        # concrete codes on the host: eagerly, each jnp operation would compile a kernel
+        xp = jnp if isinstance(codes, jax.core.Tracer) else np
+        codes = xp.asarray(codes)
+        match = codes[..., None] == xp.asarray(table)
+        return xp.where(match.any(-1), xp.argmax(match, -1), -1)
 
     def _indices(cls, x) -> np.ndarray:
         if is_item(x):
@@ -224,11 +226,12 @@ class BASIN_LABELS(eqx.Enumeration, metaclass=_Meta):  # pyright: ignore
 
 
 def _basin_index_of(codes):
-    codes = jnp.asarray(codes)
     table = BASIN_LABELS._code_table()
-    base = jnp.where(codes > table[-1], table[-1], codes)
-    match = base[..., None] == jnp.asarray(table)
-    return jnp.where(match.any(-1), jnp.argmax(match, -1), -1)
+    xp = jnp if isinstance(codes, jax.core.Tracer) else np  # as `_index_of`
+    codes = xp.asarray(codes)
+    base = xp.where(codes > table[-1], table[-1], codes)
+    match = base[..., None] == xp.asarray(table)
+    return xp.where(match.any(-1), xp.argmax(match, -1), -1)
 
 
 BASIN_LABELS._index_of = _basin_index_of

@@ -3,6 +3,7 @@ generic lane loops `lane_step` / `run_lanes` every caller builds on."""
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from typing import NamedTuple
@@ -435,6 +436,49 @@ def _default_max_steps(t0, t1, dt, n_save, switch):
     return int(2 ** math.ceil(math.log2(max(m, 16))))
 
 
+# The host glue of `simulate` (lanes of a chunk in, the solution's arrays out) in compiled
+# kernels: run eagerly, every slice, concatenation and reshape would compile one kernel each.
+@functools.partial(jax.jit, static_argnums=(2, 3))
+def _chunk_lanes(x, start, m, chunk):
+    """Rows `start:start + m` of `x`, padded to `chunk` rows with copies of row 0."""
+    part = lax.dynamic_slice_in_dim(x, start, m)
+    if m < chunk:
+        part = jnp.concatenate([part, jnp.broadcast_to(x[:1], (chunk - m, *x.shape[1:]))])
+    return part
+
+
+@functools.partial(jax.jit, static_argnums=(2, 3))
+def _chunk_states(flat, start, m, chunk):
+    part = _chunk_lanes(flat, start, m, chunk)
+    return part[:, 0], part[:, 1]
+
+
+@functools.partial(jax.jit, static_argnums=(1, 2, 3))
+def _assemble(outs, m_last, save_ts, batch_shape):
+    """The chunks' outputs (the last one's first `m_last` lanes) joined and shaped as the
+    fields of the `Solution`."""
+    outs = outs[:-1] + (jax.tree.map(lambda x: x[:m_last], outs[-1]),)
+    out = outs[0] if len(outs) == 1 else jax.tree.map(lambda *xs: jnp.concatenate(xs), *outs)
+    y1 = jnp.stack([out["xi1"], out["v1"]], axis=-1)
+    if save_ts:
+        ys = jnp.stack([out["xs"], out["vs"]], axis=-1)
+        modes = out["ms"]
+    else:
+        ys = y1[:, None, :]
+        modes = out["mode1"][:, None]
+    n_save = ys.shape[1]
+    return dict(
+        ys=ys.reshape(*batch_shape, n_save, 2),
+        modes=modes.reshape(*batch_shape, n_save),
+        y1=y1.reshape(*batch_shape, 2),
+        mode1=out["mode1"].reshape(batch_shape),
+        first_stick_time=out["first_stick_time"].reshape(batch_shape),
+        n_sticks=out["n_sticks"].reshape(batch_shape),
+        n_steps=out["n_steps"].reshape(batch_shape),
+        result=out["result"].reshape(batch_shape),
+    )
+
+
 def simulate(
     osc: BeltOscillator,
     y0: ArrayLike,
@@ -601,47 +645,29 @@ def simulate(
     if per_lane:
         posc = lanes_of(posc, batch_shape)  # parameter leaves of shape (n,), sliced per chunk
 
-    def lanes(x, start, m):
-        part = x[start : start + chunk]
-        if m < chunk:
-            part = jnp.concatenate([part, jnp.broadcast_to(x[:1], (chunk - m, *x.shape[1:]))])
-        return part
-
     outs = []
     for start in range(0, n, chunk):
         m = min(chunk, n - start)
-        part = lanes(flat, start, m)
+        xi0, v0 = _chunk_states(flat, start, m, chunk)
         o_osc = posc
         if per_lane:
             o_osc = jax.tree.map(
-                lambda x: x if _is_curve(x) else lanes(x, start, m), posc, is_leaf=_is_curve
+                lambda x: x if _is_curve(x) else _chunk_lanes(x, start, m, chunk),
+                posc,
+                is_leaf=_is_curve,
             )
-        o = _solve_chunk(o_osc, part[:, 0], part[:, 1], t0a, t1a, dta, ts, epsa, config, devices)
-        if m < chunk:
-            o = jax.tree.map(lambda x: x[:m], o)
-        outs.append(o)
-    if len(outs) == 1:
-        out = outs[0]
-    else:
-        out = jax.tree.map(lambda *xs: jnp.concatenate(xs, axis=0), *outs)
-
-    y1 = jnp.stack([out["xi1"], out["v1"]], axis=-1)
-    if save_ts:
-        ys = jnp.stack([out["xs"], out["vs"]], axis=-1)
-        modes = out["ms"]
-    else:
-        ys = y1[:, None, :]
-        modes = out["mode1"][:, None]
+        outs.append(_solve_chunk(o_osc, xi0, v0, t0a, t1a, dta, ts, epsa, config, devices))
+    out = _assemble(tuple(outs), n - (len(outs) - 1) * chunk, save_ts, tuple(batch_shape))
     sol = Solution(
         ts=ts,
-        ys=ys.reshape(*batch_shape, n_save, 2),
-        modes=modes.reshape(*batch_shape, n_save),
-        y1=y1.reshape(*batch_shape, 2),
-        mode1=out["mode1"].reshape(batch_shape),
-        first_stick_time=out["first_stick_time"].reshape(batch_shape),
-        n_sticks=out["n_sticks"].reshape(batch_shape),
-        n_steps=out["n_steps"].reshape(batch_shape),
-        result=_RESULTS.from_code(out["result"].reshape(batch_shape)),
+        ys=out["ys"],
+        modes=out["modes"],
+        y1=out["y1"],
+        mode1=out["mode1"],
+        first_stick_time=out["first_stick_time"],
+        n_sticks=out["n_sticks"],
+        n_steps=out["n_steps"],
+        result=_RESULTS.from_code(out["result"]),
         t0=t0a,
         t1=t1a,
     )

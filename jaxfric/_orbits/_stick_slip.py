@@ -181,13 +181,16 @@ def _stick_slip_impl(osc, dt, max_steps, solver):
 
 
 _stick_slip_jit = eqx.filter_jit(_stick_slip_impl)
-_LANE_BUCKET = 16
+# the smallest lane count: a scalar cycle and a branch of up to 32 values (a bifurcation
+# diagram's grid) share one compilation; the extra lanes cost little in the loop
+_LANE_BUCKET = 32
 
 
 def _stick_slip_lanes(posc, dt, max_steps, solver):
-    """`_stick_slip_jit` of a plain oscillator on a power of two of lanes (at least 16, a
-    scalar oscillator is one lane; padded with copies of the last): every batch up to 16
-    shares one compilation. Each lane's result depends on that lane only."""
+    """`_stick_slip_jit` of a plain oscillator on a power of two of lanes (at least
+    `_LANE_BUCKET`, a scalar oscillator is one lane; padded with copies of the last): every
+    batch up to that size shares one compilation. Each lane's result depends on that lane
+    only."""
     leaves, treedef = jax.tree.flatten(posc)
     if isinstance(posc.law, Tabulated) or not all(is_concrete(x) for x in leaves):
         return _stick_slip_jit(posc, dt, max_steps, solver)
@@ -200,6 +203,23 @@ def _stick_slip_lanes(posc, dt, max_steps, solver):
     out = _stick_slip_jit(jax.tree.unflatten(treedef, lanes), dt, max_steps, solver)
     return jax.tree.map(
         lambda y: jax.device_put(np.asarray(y)[:n].reshape(shape + np.shape(y)[1:])), out
+    )
+
+
+def _amplitudes(r) -> dict:
+    """The velocity and position amplitudes from the extrema: in numpy when the extrema are
+    concrete (the same IEEE operations as `jnp`, without compiling one kernel per operation),
+    else traced."""
+    ext = (r["velocity_max"], r["velocity_min"], r["xi_max"], r["xi_min"])
+    if all(is_concrete(x) for x in ext):
+        vmax, vmin, xmax, xmin = (np.asarray(x) for x in ext)
+        return dict(
+            amplitude=jax.device_put(np.maximum(np.abs(vmax), np.abs(vmin))),
+            position_amplitude=jax.device_put(0.5 * (xmax - xmin)),
+        )
+    vmax, vmin, xmax, xmin = ext
+    return dict(
+        amplitude=jnp.maximum(jnp.abs(vmax), jnp.abs(vmin)), position_amplitude=0.5 * (xmax - xmin)
     )
 
 
@@ -236,8 +256,7 @@ def stick_slip_cycle(
     dt = default_dt(dt, solver)
     ms = max_steps_for(max_time, dt)
     r = _stick_slip_lanes(plain(osc), *traced(osc, dt, ms), solver)
-    amp = jnp.maximum(jnp.abs(r["velocity_max"]), jnp.abs(r["velocity_min"]))
-    ss = StickSlipCycle(amplitude=amp, position_amplitude=0.5 * (r["xi_max"] - r["xi_min"]), **r)
+    ss = StickSlipCycle(**_amplitudes(r), **r)
     return report_failures(
         "stick_slip_cycle",
         ss.result,

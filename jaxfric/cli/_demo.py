@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -86,6 +87,23 @@ def _print_oscillator(s: dict) -> None:
     )
 
 
+def _workers() -> int:
+    """Threads for the demo's independent analyses: one per core, at most 4."""
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not on Linux
+        n = os.cpu_count() or 1
+    return max(1, min(4, n))
+
+
+def _averaging_or_none(osc):
+    # what `basin_map_figure` draws (the default method); None where averaging does not apply
+    try:
+        return jf.averaging(osc)
+    except Exception:
+        return None
+
+
 def run(args) -> int:
     t_start = time.perf_counter()
     o.check_dpi(args)
@@ -109,7 +127,24 @@ def run(args) -> int:
     out.files = {k: os.path.join(folder, k) for k in out.files}
     summary: dict = {"quick": quick, "figures": {}, "data": {}}
     steps = o.bar(args, 6, "demo", unit="step")
+    # The analyses below are independent of each other: they run on worker threads (XLA
+    # compiles and runs without the GIL, so one analysis compiles while another runs), and
+    # this thread prints, draws and writes their results in the order of the sequential demo.
+    futures = []
+    with ThreadPoolExecutor(_workers(), thread_name_prefix="jaxfric-demo") as pool:
 
+        def submit(fn, *a, **k):
+            futures.append(pool.submit(fn, *a, **k))
+            return futures[-1]
+
+        try:
+            return _run(args, osc, spec, quick, names, out, prov, summary, steps, submit, t_start)
+        finally:
+            for f in futures:  # after an error: what has not started does not start
+                f.cancel()
+
+
+def _run(args, osc, spec, quick, names, out, prov, summary, steps, submit, t_start) -> int:
     D_map = _f(osc.D)
     osc03 = osc.replace(D=0.03)
 
@@ -119,10 +154,80 @@ def run(args) -> int:
     _print_oscillator(s)
     summary["oscillator"] = s
     summary["specification"] = o.spec_record(spec)
-
     border = _f(jf.hopf_border(osc, "D"))
+
+    # the work, longest first (the bifurcation diagram shares kernels with the cycle searches;
+    # JAX compiles a kernel wanted by two threads at once only once)
+    if np.isfinite(border) and border > 0:
+        lo, hi = (1.007 * border, 1.37 * border) if quick else (1.002 * border, 1.64 * border)
+    else:
+        lo, hi = 0.5 * D_map, 1.5 * D_map
+
+    def bifurcation():
+        bd = jf.numerical_bifurcation_diagram(osc, "D", (lo, hi), n=9 if quick else 31)
+        return bd, jf.to_dataset(bd, osc=osc, **prov)
+
+    f_bd = submit(bifurcation)
+    f_cycles = submit(jf.find_limit_cycles, osc, amplitude_range=(0.01, 0.9 * _f(osc.V0)))
+    f_ss = [submit(jf.stick_slip_cycle, oo) for oo in (osc03, osc)]
     # the paper's reading (section 3.1): the slip law continued beyond V0, as `jaxfric analyze`
-    av = jf.averaging(osc, method="sliding")
+    f_av = submit(jf.averaging, osc, method="sliding")
+
+    # Fig. 11: phase portraits at D = 0.03 and at the specification's D
+    t1 = 150.0 if quick else 400.0
+    ts = jnp.linspace(0.0, t1, int(t1 / 0.05) + 1)
+    xs = _f(osc.steady_state())  # mu(V0): the same at D = 0.03
+
+    def portrait(oo, offsets):
+        if callable(offsets):
+            offsets = offsets()
+        y0 = np.array([[xs + a, 0.0] for a in offsets])
+        return jf.simulate(oo, y0, t1, dt=0.01, saveat=jf.SaveAt(ts=ts))
+
+    def cycle_offsets():
+        cycles = f_cycles.result()  # submitted before: running or done, never queued behind
+        A_cyc = _f(cycles[0].section_amplitude) if cycles else 0.25
+        return (0.8 * A_cyc, 1.15 * A_cyc)
+
+    f_sol = [submit(portrait, osc03, (0.02,)), submit(portrait, osc, cycle_offsets)]
+
+    # basin map at the specification's D with the cycles drawn over it
+    n = 64 if quick else 256
+    V0 = _f(osc.V0)
+    xg = jnp.linspace(xs - 1.3 * V0, xs + 1.3 * V0, n)
+    vg = jnp.linspace(-1.3 * V0, 1.05 * V0, n)
+
+    def basin_map():
+        bm = jf.basins(osc, (xg, vg), progress=False)
+        return bm, jf.to_dataset(bm, **prov)
+
+    f_bm = submit(basin_map)
+    f_bm_av = submit(_averaging_or_none, osc)
+
+    # Fig. 9: the f(D, <law field>) map with cond. 1-4
+    m = 41 if quick else 121
+    field = "alpha" if "alpha" in osc.law.parameter_names else osc.law.parameter_names[-1]
+    f0 = _f(osc.parameter(field))
+    fr_rng = (
+        (0.1, 10.0) if field == "alpha" else (0.5 * f0 if f0 else -1.0, 1.5 * f0 if f0 else 1.0)
+    )
+    # the closed form where the law has one: on the sliding branch (A < V0, the valid cycles)
+    # it is the quadrature's integral to rounding, at a fraction of the cost
+    closed = isinstance(osc.law, jf.ExponentialDecay | jf.RationalDecay | jf.Cubic)
+
+    def stability_map():
+        smap = jf.stability_map(
+            osc,
+            ("D", jnp.linspace(0.0, 0.1, m)),
+            (field, jnp.linspace(*sorted(fr_rng), m)),
+            method="closed" if closed else "quadrature",
+        )
+        return smap, jf.to_dataset(smap, osc=osc, **prov)
+
+    f_smap = submit(stability_map)
+
+    # ------------------------------------------------------------ the results, in order
+    av = f_av.result()
     print("== First-order averaging (sections 3.1-3.2) ==")
     print(f"  Hopf border (g'(0) = 0): D = {border:.6g}; type: {av.hopf_type}")
     print(
@@ -137,7 +242,7 @@ def run(args) -> int:
     steps.update(1)
 
     print("== Periodic orbits by shooting (exact system) ==")
-    cycles = jf.find_limit_cycles(osc, amplitude_range=(0.01, 0.9 * _f(osc.V0)))
+    cycles = f_cycles.result()
     summary["limit_cycles"] = []
     for c in cycles:
         d = {
@@ -155,8 +260,8 @@ def run(args) -> int:
             f"{d['multiplier']:.6g} ({'stable' if d['stable'] else 'unstable'})"
         )
     summary["stick_slip"] = {}
-    for label, oo in (("D=0.03", osc03), (f"D={D_map:g}", osc)):
-        ss = jf.stick_slip_cycle(oo)
+    for label, f in zip(("D=0.03", f"D={D_map:g}"), f_ss):
+        ss = f.result()
         d = {
             "exists": bool(ss.exists),
             "period": _f(ss.period),
@@ -175,80 +280,42 @@ def run(args) -> int:
     steps.update(1)
 
     # ------------------------------------------------------------ figures
-    # Fig. 11: phase portraits at D = 0.03 and at the specification's D
-    t1 = 150.0 if quick else 400.0
-    ts = jnp.linspace(0.0, t1, int(t1 / 0.05) + 1)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.6), layout="constrained")
-    A_cyc = _f(cycles[0].section_amplitude) if cycles else 0.25
-    for ax, oo, offsets in (
-        (axes[0], osc03, (0.02,)),
-        (axes[1], osc, (0.8 * A_cyc, 1.15 * A_cyc)),
-    ):
-        xs = _f(oo.steady_state())
-        y0 = jnp.array([[xs + a, 0.0] for a in offsets])
-        sol = jf.simulate(oo, y0, t1, dt=0.01, saveat=jf.SaveAt(ts=ts))
-        jp.phase_portrait_figure(oo, sol, ax=ax)
+    for ax, oo, f in zip(axes, (osc03, osc), f_sol):
+        jp.phase_portrait_figure(oo, f.result(), ax=ax)
     if osc.scales is not None:
         jp.physical_axes(axes[1], osc)
     summary["figures"]["phase_portraits"] = out.figure(fig, names["phase_portraits"])
     steps.update(1)
 
-    # basin map at the specification's D with the cycles drawn over it
-    n = 64 if quick else 256
-    xs = _f(osc.steady_state())
-    V0 = _f(osc.V0)
-    xg = jnp.linspace(xs - 1.3 * V0, xs + 1.3 * V0, n)
-    vg = jnp.linspace(-1.3 * V0, 1.05 * V0, n)
-    bm = jf.basins(osc, (xg, vg), progress=False)
+    bm, bm_ds = f_bm.result()
     fr = {label_name(k): v for k, v in bm.fractions.items()}
     summary["basins"] = {
         "grid": [n, n],
         "fractions": fr,
         "min_disturbance": float(bm.min_disturbance),
     }
-    fig, ax = jp.basin_map_figure(bm)
+    bm_av = f_bm_av.result()
+    fig, ax = jp.basin_map_figure(bm, averaged=bm_av if bm_av is not None else False)
     if osc.scales is not None:
         jp.physical_axes(ax, osc)
     summary["figures"]["basin_map"] = out.figure(fig, names["basin_map"])
-    summary["data"]["basin_map"] = out.netcdf(jf.to_dataset(bm, **prov), "basin_map.nc")
+    summary["data"]["basin_map"] = out.netcdf(bm_ds, "basin_map.nc")
     steps.update(1)
 
     # bifurcation diagram in D (numerical branches + averaged prediction)
-    if np.isfinite(border) and border > 0:
-        lo, hi = (1.007 * border, 1.37 * border) if quick else (1.002 * border, 1.64 * border)
-    else:
-        lo, hi = 0.5 * D_map, 1.5 * D_map
-    bd = jf.numerical_bifurcation_diagram(osc, "D", (lo, hi), n=9 if quick else 31)
+    bd, bd_ds = f_bd.result()
     fig, ax = jp.numerical_bifurcation_figure(bd)
     if osc.scales is not None:
         jp.physical_parameter_axis(ax, osc, "D")
     summary["figures"]["bifurcation"] = out.figure(fig, names["bifurcation"])
-    summary["data"]["bifurcation"] = out.netcdf(
-        jf.to_dataset(bd, osc=osc, **prov), "bifurcation_D.nc"
-    )
+    summary["data"]["bifurcation"] = out.netcdf(bd_ds, "bifurcation_D.nc")
     steps.update(1)
 
-    # Fig. 9: the f(D, <law field>) map with cond. 1-4
-    m = 41 if quick else 121
-    field = "alpha" if "alpha" in osc.law.parameter_names else osc.law.parameter_names[-1]
-    f0 = _f(osc.parameter(field))
-    fr_rng = (
-        (0.1, 10.0) if field == "alpha" else (0.5 * f0 if f0 else -1.0, 1.5 * f0 if f0 else 1.0)
-    )
-    # the closed form where the law has one: on the sliding branch (A < V0, the valid cycles)
-    # it is the quadrature's integral to rounding, at a fraction of the cost
-    closed = isinstance(osc.law, jf.ExponentialDecay | jf.RationalDecay | jf.Cubic)
-    smap = jf.stability_map(
-        osc,
-        ("D", jnp.linspace(0.0, 0.1, m)),
-        (field, jnp.linspace(*sorted(fr_rng), m)),
-        method="closed" if closed else "quadrature",
-    )
+    smap, smap_ds = f_smap.result()
     fig, _ = jp.stability_map_figure(smap)
     summary["figures"]["D_alpha_map"] = out.figure(fig, names["D_alpha_map"])
-    summary["data"]["stability_map"] = out.netcdf(
-        jf.to_dataset(smap, osc=osc, **prov), "stability_map.nc"
-    )
+    summary["data"]["stability_map"] = out.netcdf(smap_ds, "stability_map.nc")
     steps.update(1)
     steps.close()
 

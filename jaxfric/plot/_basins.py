@@ -26,7 +26,7 @@ def _color(label):
     return _COLORS[label]
 
 
-def basin_map_figure(bm, ax=None, *, averaged: bool = True, cycles: bool = True, legend=True):
+def basin_map_figure(bm, ax=None, *, averaged=True, cycles: bool = True, legend=True):
     r"""Draw a basin map with the stick line $\xi' = V_0$, the steady state, the computed
     cycles (dashed: unstable), the stick-slip orbit, and the first-order averaged cycle
     (the circle of radius $A$ around $(\xi_S, 0)$, from `jf.averaging`).
@@ -34,7 +34,9 @@ def basin_map_figure(bm, ax=None, *, averaged: bool = True, cycles: bool = True,
     **Arguments:**
 
     - `bm`: a [`jaxfric.BasinMap`][] (grid, samples or states).
-    - `ax`: optional matplotlib axes. `averaged`, `cycles`, `legend`: what to overlay.
+    - `ax`: optional matplotlib axes. `averaged`, `cycles`, `legend`: what to overlay;
+      `averaged` may also be the [`jaxfric.Averaging`][] of `bm.osc` (default method) computed
+      before, drawn instead of calling `jf.averaging` again.
 
     **Returns:** `(fig, ax)`: the matplotlib figure and axes.
     """
@@ -79,9 +81,10 @@ def basin_map_figure(bm, ax=None, *, averaged: bool = True, cycles: bool = True,
         if att.stick_slip.exists:
             o = att.stick_slip.orbit
             ax.plot(o[:, 0], o[:, 1], "-", color="saddlebrown", lw=1.2, label="stick-slip cycle")
-    if averaged:
+    given = None if isinstance(averaged, bool | int | None) else averaged
+    if given is not None or averaged:
         try:
-            av = averaging(bm.osc)
+            av = averaging(bm.osc) if given is None else given
             th = np.linspace(0, 2 * np.pi, 200)
             first = True
             for cyc in av.cycles:
