@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import collections
 import functools
+import threading
 
 import equinox as eqx
 import jax
@@ -168,10 +169,12 @@ def osc_constants(osc) -> dict:
     law type (the same operations as the oscillator's methods; evaluated eagerly they would
     compile one kernel per operation)."""
     global _CONSTANTS_LAST
-    if _CONSTANTS_LAST[0] is not osc:
+    last = _CONSTANTS_LAST  # read once: another thread may replace it meanwhile
+    if last[0] is not osc:
         vals = _constants_jit(_plain(osc))
-        _CONSTANTS_LAST = (osc, dict(zip(("xs", "mu0", "x_exit", "k1"), map(float, vals))))
-    return _CONSTANTS_LAST[1]
+        last = (osc, dict(zip(("xs", "mu0", "x_exit", "k1"), map(float, vals))))
+        _CONSTANTS_LAST = last
+    return last[1]
 
 
 _PLAIN_LAST = (None, None)  # the last oscillator `_run` saw and its `_plain` form
@@ -184,9 +187,11 @@ def _run(osc, xi, v, *, dt, t_cap, stop_section=True, stop_reverse=True):
     n = xi.shape[0]
     dtype = np.dtype(jnp.result_type(osc.D))
     global _PLAIN_LAST
-    if _PLAIN_LAST[0] is not osc:  # a search calls this many times with one oscillator
-        _PLAIN_LAST = (osc, _plain(osc))
-    po = _PLAIN_LAST[1]
+    last = _PLAIN_LAST  # read once: another thread may replace it meanwhile
+    if last[0] is not osc:  # a search calls this many times with one oscillator
+        last = (osc, _plain(osc))
+        _PLAIN_LAST = last
+    po = last[1]
     # numpy inputs: the kernel call transfers them (cheaper than one jnp.asarray each)
     scalars = (
         np.asarray(dt, dtype),
@@ -377,11 +382,13 @@ def _memo_key(osc, method, dt, max_time, n_scan, cycles, cycle_search):
 
 _MEMO: collections.OrderedDict = collections.OrderedDict()
 _MEMO_SIZE = 64
+_MEMO_LOCK = threading.Lock()  # the memo may be used from several threads
 
 
 def clear_attractor_memo() -> None:
     """Forget the attractors remembered by [`jaxfric.find_attractors`][]."""
-    _MEMO.clear()
+    with _MEMO_LOCK:
+        _MEMO.clear()
 
 
 @renamed_kwargs(t_max="max_time")
@@ -422,14 +429,17 @@ def find_attractors(
     if method not in ("fast", "brute"):
         raise ValueError(f"method must be 'fast' or 'brute', got {method!r}")
     key = _memo_key(osc, method, dt, max_time, n_scan, cycles, cycle_search) if memo else None
-    if key is not None and key in _MEMO:
-        _MEMO.move_to_end(key)
-        return _MEMO[key]
+    if key is not None:
+        with _MEMO_LOCK:
+            if key in _MEMO:
+                _MEMO.move_to_end(key)
+                return _MEMO[key]
     att = _find_attractors(osc, method, dt, max_time, n_scan, cycles, cycle_search)
     if key is not None:
-        _MEMO[key] = att
-        while len(_MEMO) > _MEMO_SIZE:
-            _MEMO.popitem(last=False)
+        with _MEMO_LOCK:
+            _MEMO[key] = att
+            while len(_MEMO) > _MEMO_SIZE:
+                _MEMO.popitem(last=False)
     return att
 
 
