@@ -96,14 +96,6 @@ def _workers() -> int:
     return max(1, min(4, n))
 
 
-def _averaging_or_none(osc):
-    # what `basin_map_figure` draws (the default method); None where averaging does not apply
-    try:
-        return jf.averaging(osc)
-    except Exception:
-        return None
-
-
 def run(args) -> int:
     t_start = time.perf_counter()
     o.check_dpi(args)
@@ -202,7 +194,6 @@ def _run(args, osc, spec, quick, names, out, prov, summary, steps, submit, t_sta
         return bm, jf.to_dataset(bm, **prov)
 
     f_bm = submit(basin_map)
-    f_bm_av = submit(_averaging_or_none, osc)
 
     # Fig. 9: the f(D, <law field>) map with cond. 1-4
     m = 41 if quick else 121
@@ -295,8 +286,9 @@ def _run(args, osc, spec, quick, names, out, prov, summary, steps, submit, t_sta
         "fractions": fr,
         "min_disturbance": float(bm.min_disturbance),
     }
-    bm_av = f_bm_av.result()
-    fig, ax = jp.basin_map_figure(bm, averaged=bm_av if bm_av is not None else False)
+    # the averaged cycles drawn are the ones printed above (on the sliding branch A < V0, the
+    # only ones drawn, the sliding reading is the default method's integral)
+    fig, ax = jp.basin_map_figure(bm, averaged=av)
     if osc.scales is not None:
         jp.physical_axes(ax, osc)
     summary["figures"]["basin_map"] = out.figure(fig, names["basin_map"])
