@@ -110,3 +110,58 @@ def test_stability_map_quadrature_matches_averaging():
                 n_valid += 1
                 assert got == pytest.approx(want, rel=1e-9)
     assert n_valid >= 3
+
+
+def test_kept_executable_runs_the_kernel_and_is_read_back(tmp_path, monkeypatch, compiles):
+    # the executable written by the first call is read back by a later one (as by a new
+    # process: the in-process table emptied) and gives the jitted kernel's values; traced
+    # arguments and a cache that is off take the plain path
+    from jaxfric import _aot
+
+    monkeypatch.setattr(_aot, "_folder", lambda: tmp_path / "aot")
+    monkeypatch.setattr(_aot, "_LOADED", {})
+
+    def f(osc, x):
+        return dict(y=jnp.sin(x) * osc.D + osc.steady_state(), n=jnp.sum(x > 0))
+
+    jitted = jax.jit(f)
+    osc = plain(jf.BeltOscillator.paper_example(D=0.03))
+    x = jnp.linspace(-1.0, 2.0, 7)
+    ref = jitted(osc, x)
+    got = _aot.call("test.f", f, jitted, osc, x)
+    assert len(list((tmp_path / "aot").iterdir())) == 1
+    monkeypatch.setattr(_aot, "_LOADED", {})
+    compiles.clear()
+    again = _aot.call("test.f", f, jitted, osc, x)
+    assert compiles == []
+    for r in (got, again):
+        assert jax.tree.structure(r) == jax.tree.structure(ref)
+        for a, b in zip(jax.tree.leaves(r), jax.tree.leaves(ref)):
+            assert np.asarray(a).dtype == np.asarray(b).dtype
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    traced = jax.jit(lambda x: _aot.call("test.f", f, jitted, osc, x)["y"])(x)
+    np.testing.assert_array_equal(np.asarray(traced), np.asarray(ref["y"]))
+    monkeypatch.setattr(_aot, "_folder", lambda: None)
+    np.testing.assert_array_equal(np.asarray(_aot.call("test.f", f, jitted, osc, x)["y"]), ref["y"])
+
+
+@pytest.mark.slow
+def test_basins_from_kept_executables_match(tmp_path, monkeypatch):
+    # the labels and the attractors of basins with the section kernel and the labeller kept on
+    # disk (written, then read back) are those of the plain kernels
+    from jaxfric import _aot
+    from jaxfric._basins import _runner
+
+    osc = jf.BeltOscillator(D=0.05, V0=1.5, law=jf.ExponentialDecay(0.5, 0.5, 2.0))
+    rng = np.random.default_rng(0)
+    states = np.stack([rng.uniform(-2, 2, 600), rng.uniform(0, 2, 600)], -1)
+    ref = jf.basins(osc, states, progress=False)
+    monkeypatch.setattr(_aot, "_folder", lambda: tmp_path / "aot")
+    for _ in range(2):
+        monkeypatch.setattr(_aot, "_LOADED", {})
+        monkeypatch.setattr(_runner, "_WARMED", set())
+        jf.clear_attractor_memo()
+        bm = jf.basins(osc, states, progress=False)
+        np.testing.assert_array_equal(np.asarray(bm.labels), np.asarray(ref.labels))
+        np.testing.assert_array_equal(bm.attractors.interval_bounds, ref.attractors.interval_bounds)
+    assert len(list((tmp_path / "aot").iterdir())) == 2

@@ -35,6 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import _aot
 from .._checks import is_concrete
 from .._deprecated import renamed_kwargs, warn_deprecated
 from .._enum import RESULTS as _RESULTS
@@ -69,8 +70,7 @@ _REC_LANES = MAX_CYCLES  # lanes whose states are recorded
 _SWITCH = ExactSwitch(tab=RK4, stop_at_section=True, stop_at_stick=True)
 
 
-@eqx.filter_jit
-def _section_jit(osc, xi, v, dt, t_cap, stop_section, stop_reverse):
+def _section_impl(osc, xi, v, dt, t_cap, stop_section, stop_reverse):
     """Core lanes from `(xi, v)`, stepped with the labellers' switch until each lands on the
     section (if `stop_section`; else it goes on), sticks, reverses (if `stop_reverse`),
     fails or reaches `t_cap`. The first `_REC_LANES` lanes record `(t, xi, v)` after every
@@ -142,6 +142,9 @@ def _section_jit(osc, xi, v, dt, t_cap, stop_section, stop_reverse):
     return c["status"], c["A_first"], c["t_end"], c["xi_end"], c["nrev"], c["rec"], c["nrec"]
 
 
+_section_jit = eqx.filter_jit(_section_impl)
+
+
 def _plain(osc):
     """The oscillator without physical scales and with strongly typed parameters of one dtype
     (neither enters the dynamics; so one compiled kernel serves every oscillator of a law
@@ -205,7 +208,7 @@ def _run(osc, xi, v, *, dt, t_cap, stop_section=True, stop_reverse=True):
         vb = np.full(_PAD, v[s] if n else 0.0, dtype)
         k = min(_PAD, n - s)
         xb[:k], vb[:k] = xi[s : s + k], v[s : s + k]
-        out = _section_jit(po, xb, vb, *scalars)
+        out = _aot.call("basins.section", _section_impl, _section_jit, po, xb, vb, *scalars)
         outs.append([np.asarray(o) for o in out] + [k])
     status = np.concatenate([o[0][: o[-1]] for o in outs])
     A_first = np.concatenate([o[1][: o[-1]] for o in outs])

@@ -39,6 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
+from .. import _aot
 from .._deprecated import renamed_kwargs, warn_deprecated
 from .._integrate import _plain_osc, DEFAULT_CHUNK_SIZE, resolve_devices
 from .._oscillator import require_single
@@ -385,6 +386,7 @@ class BasinMap(ResultModule):
 
 # ----------------------------------------------------------------------------- labeller
 _LABELLERS: dict = {}
+_AOT_OF: dict = {}  # id of a labeller kept in _LABELLERS -> its `_aot` name and body
 
 
 def _labeller(method, lanes, devices):
@@ -410,6 +412,8 @@ def _labeller(method, lanes, devices):
         body = local
         sharding = None
     fn = (eqx.filter_jit(body), sharding)
+    if sharding is None:  # the unjitted body and its name, for a kernel kept on disk
+        _AOT_OF[id(fn[0])] = (f"basins.labeller/{method}/{lanes}", local)
     _LABELLERS[key] = fn
     return fn
 
@@ -445,7 +449,9 @@ def _warm_labeller(fn, sharding, posc, csize, dtype):
 
     def work():
         try:
-            fn.lower(posc, table_template(dtype), xi, xi).compile()
+            aot = _AOT_OF.get(id(fn))
+            if aot is None or not _aot.prepare(*aot, posc, table_template(dtype), xi, xi):
+                fn.lower(posc, table_template(dtype), xi, xi).compile()
         except Exception:  # pragma: no cover - the labelling call compiles it then
             pass
 
@@ -661,7 +667,8 @@ def basins(
         if sharding is not None:
             xi = jax.device_put(xi, sharding)
             v = jax.device_put(v, sharding)
-        lab, it = fn(posc, tb, xi, v)
+        aot = _AOT_OF.get(id(fn))
+        lab, it = fn(posc, tb, xi, v) if aot is None else _aot.call(*aot, fn, posc, tb, xi, v)
         lab = np.asarray(lab)[: b - a]
         iters += int(np.max(np.asarray(it)))
         labels[a:b] = lab

@@ -1,0 +1,155 @@
+"""Whole compiled kernels kept on disk, so that a new process skips tracing and lowering too.
+
+JAX's persistent compilation cache (see `_cache`) keys an executable by the lowered program:
+a new process still traces and lowers every kernel to find its entry, which is most of the
+time of a warm first call. For the few kernels of the first answers (the basin labeller and the
+attractor search's section kernel) jaxfric also keeps the serialised executable under a key
+computed without tracing: the kernel's name, the source of the whole jaxfric package, the JAX
+and jaxlib versions, the JAX settings that change a program, the devices, and the structure
+(pickled, static values included), shapes and dtypes of the arguments. Editing any jaxfric
+source file, or changing JAX, gives new keys.
+
+Only used while the persistent cache is on (entries go to ``<cache folder>/jaxfric-aot``),
+for arguments that are all arrays on the default device, outside tracing; otherwise, and when
+an entry cannot be read, the kernel is compiled as usual. Entries are written to a temporary
+file and renamed into place, as the cache's.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import pathlib
+import pickle
+import tempfile
+import threading
+
+import jax
+import numpy as np
+
+
+_LOADED: dict = {}  # (name, treedef, avals) -> compiled executable, in this process
+_LOCK = threading.Lock()
+_SOURCE: list = []  # the package's source hash, computed once
+_SUFFIX = ".jaxfric-exe"
+
+
+def _folder() -> pathlib.Path | None:
+    if not jax.config.jax_enable_compilation_cache:
+        return None
+    d = jax.config.jax_compilation_cache_dir
+    return pathlib.Path(d) / "jaxfric-aot" if d else None
+
+
+def _source_hash() -> str:
+    if not _SOURCE:
+        root = pathlib.Path(__file__).resolve().parent
+        h = hashlib.sha256()
+        for p in sorted(root.rglob("*.py")):
+            h.update(str(p.relative_to(root)).encode())
+            h.update(p.read_bytes())
+        _SOURCE.append(h.hexdigest())
+    return _SOURCE[0]
+
+
+def _disk_key(name, treedef, avals) -> str:
+    import jaxlib
+
+    devices = jax.devices()
+    parts = (
+        name,
+        _source_hash(),
+        jax.__version__,
+        jaxlib.__version__,
+        hashlib.sha256(pickle.dumps(treedef)).hexdigest(),
+        avals,
+        bool(jax.config.jax_enable_x64),
+        str(jax.config.jax_default_matmul_precision),
+        os.environ.get("XLA_FLAGS", ""),
+        tuple((d.platform, d.device_kind) for d in devices),
+        len(devices),
+        jax.process_count(),
+    )
+    return hashlib.sha256(repr(parts).encode()).hexdigest()
+
+
+def _eligible(leaves) -> bool:
+    dev = jax.devices()[0]
+    for x in leaves:
+        if isinstance(x, np.ndarray):
+            continue
+        if not isinstance(x, jax.Array) or isinstance(x, jax.core.Tracer):
+            return False
+        if x.devices() != {dev}:
+            return False
+    return True
+
+
+def _aval(x) -> tuple:
+    weak = bool(getattr(getattr(x, "aval", None), "weak_type", False))
+    return (tuple(np.shape(x)), str(x.dtype), weak)
+
+
+def _compiled(name, fn, leaves, treedef):
+    """The executable of `fn` for these arguments: from this process, from disk, or compiled
+    (and then written)."""
+    avals = tuple(_aval(x) for x in leaves)
+    mem_key = (name, treedef, avals)
+    exe = _LOADED.get(mem_key)
+    if exe is not None:
+        return exe
+    from jax.experimental import serialize_executable as se
+
+    folder = _folder()
+    path = folder / f"{_disk_key(name, treedef, avals)}{_SUFFIX}"
+    exe = None
+    if path.exists():
+        try:
+            payload, in_tree, out_tree = pickle.loads(path.read_bytes())
+            exe = se.deserialize_and_load(payload, in_tree, out_tree)
+        except Exception:  # unreadable or stale: compile it again
+            exe = None
+    if exe is None:
+
+        def flat(*xs):
+            return fn(*jax.tree.unflatten(treedef, xs))
+
+        exe = jax.jit(flat).lower(*leaves).compile()
+        try:
+            data = pickle.dumps(se.serialize(exe))
+            folder.mkdir(parents=True, exist_ok=True, mode=0o700)
+            fd, tmp = tempfile.mkstemp(dir=str(folder), prefix=".tmp-", suffix=".part")
+            try:
+                with os.fdopen(fd, "wb") as f:
+                    f.write(data)
+                os.replace(tmp, path)
+            except BaseException:
+                try:
+                    os.unlink(tmp)
+                except OSError:
+                    pass
+                raise
+        except Exception:  # not serialisable, or the folder is not writable: just run it
+            pass
+    with _LOCK:
+        return _LOADED.setdefault(mem_key, exe)
+
+
+def prepare(name: str, fn, *args) -> bool:
+    """Load or compile the executable of `fn(*args)` without running it (for a background
+    thread); False where `call` would not use a kept executable."""
+    leaves, treedef = jax.tree.flatten(args)
+    if _folder() is None or not _eligible(leaves):
+        return False
+    _compiled(name, fn, leaves, treedef)
+    return True
+
+
+def call(name: str, fn, jitted, *args):
+    """`jitted(*args)`, with `jitted` the compiled form of `fn`; run from a kept executable
+    while the persistent cache is on. `name` names the kernel together with every closed-over
+    setting of `fn` that its arguments do not carry."""
+    leaves, treedef = jax.tree.flatten(args)
+    if _folder() is None or not _eligible(leaves):
+        return jitted(*args)
+    return _compiled(name, fn, leaves, treedef)(*leaves)
