@@ -30,6 +30,7 @@ import numpy as np
 
 _LOADED: dict = {}  # (name, treedef, avals) -> compiled executable, in this process
 _LOCK = threading.Lock()
+_KEY_LOCKS: dict = {}
 _SOURCE: list = []  # the package's source hash, computed once
 _SUFFIX = ".jaxfric-exe"
 
@@ -98,6 +99,17 @@ def _compiled(name, fn, leaves, treedef):
     exe = _LOADED.get(mem_key)
     if exe is not None:
         return exe
+    with _LOCK:  # one lock per kernel: a second thread waits for the first one's executable
+        lock = _KEY_LOCKS.setdefault(mem_key, threading.Lock())
+    with lock:
+        exe = _LOADED.get(mem_key)
+        if exe is None:
+            exe = _load_or_compile(name, fn, leaves, treedef, avals)
+            _LOADED[mem_key] = exe
+    return exe
+
+
+def _load_or_compile(name, fn, leaves, treedef, avals):
     from jax.experimental import serialize_executable as se
 
     folder = _folder()
@@ -116,6 +128,8 @@ def _compiled(name, fn, leaves, treedef):
 
         exe = jax.jit(flat).lower(*leaves).compile()
         try:
+            if not _builtin_tree(exe.out_tree):
+                return exe  # (a pickled custom node does not unflatten: kept in memory only)
             data = pickle.dumps(se.serialize(exe))
             folder.mkdir(parents=True, exist_ok=True, mode=0o700)
             fd, tmp = tempfile.mkstemp(dir=str(folder), prefix=".tmp-", suffix=".part")
@@ -131,8 +145,31 @@ def _compiled(name, fn, leaves, treedef):
                 raise
         except Exception:  # not serialisable, or the folder is not writable: just run it
             pass
-    with _LOCK:
-        return _LOADED.setdefault(mem_key, exe)
+    return exe
+
+
+def _builtin_tree(treedef) -> bool:
+    """Whether `treedef` has only tuples, lists, dicts and None as nodes."""
+    probe = jax.tree.unflatten(treedef, [0] * treedef.num_leaves)
+
+    def ok(x):
+        if x is None or isinstance(x, int):
+            return True
+        if type(x) in (tuple, list):
+            return all(ok(y) for y in x)
+        if type(x) is dict:
+            return all(ok(y) for y in x.values())
+        return False
+
+    return ok(probe)
+
+
+def plain_name(*parts) -> str | None:
+    """A kernel name from its static settings, or None (use the plain path) unless they are
+    all strings, integers, booleans or None (whose text says all of their value)."""
+    if not all(p is None or isinstance(p, str | int | bool) for p in parts):
+        return None
+    return "/".join(map(str, parts))
 
 
 def prepare(name: str, fn, *args) -> bool:
@@ -150,6 +187,6 @@ def call(name: str, fn, jitted, *args):
     while the persistent cache is on. `name` names the kernel together with every closed-over
     setting of `fn` that its arguments do not carry."""
     leaves, treedef = jax.tree.flatten(args)
-    if _folder() is None or not _eligible(leaves):
+    if name is None or _folder() is None or not _eligible(leaves):
         return jitted(*args)
     return _compiled(name, fn, leaves, treedef)(*leaves)

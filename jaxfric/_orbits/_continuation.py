@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import _aot
 from .._checks import check_positive
 from .._oscillator import BeltOscillator, require_single
 from ._cycles import find_limit_cycles
@@ -24,8 +25,7 @@ from ._section import (
 from ._stick_slip import _osc_at
 
 
-@functools.partial(jax.jit, static_argnames=("name", "solver"))
-def _G_and_jac(osc, name, p, A, dt, max_steps, solver):
+def _G_and_jac_body(osc, name, p, A, dt, max_steps, solver):
     r"""$G(p, A) = (P(A; p) - A) / A$, its gradient $(G_p, G_A)$, and the cycle data."""
 
     def G(x):
@@ -47,6 +47,9 @@ def _G_and_jac(osc, name, p, A, dt, max_steps, solver):
     # multiplier P'(A) = 1 + G + A G_A
     mult = 1.0 + val[0] + A * jac[0, 1]
     return val, jac, mult, aux
+
+
+_G_and_jac = functools.partial(jax.jit, static_argnames=("name", "solver"))(_G_and_jac_body)
 
 
 def _newton2(fun, x0, tol, max_iter):
@@ -193,15 +196,18 @@ def continue_cycles(
 
     posc = plain(osc)
 
+    kernel = _aot.plain_name("orbits.continuation", name, solver)
+
     def evaluate(x):
-        val, jac, mult, aux = _G_and_jac(
+        val, jac, mult, aux = _aot.call(
+            kernel,
+            lambda o, p, a, d, m: _G_and_jac_body(o, name, p, a, d, m, solver),
+            lambda o, p, a, d, m: _G_and_jac(o, name, p, a, d, m, solver),
             posc,
-            name,
             _put(x[0] * scale, dtype),
             _put(x[1], dtype),
             dt_a,
             ms_a,
-            solver,
         )
         val, jac = np.asarray(val), np.asarray(jac) * np.array([[scale, 1.0], [scale, 1.0]])
         return val, jac, float(mult), [np.asarray(a) for a in aux]

@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike
 
+from .. import _aot
 from .._checks import is_concrete
 from .._enum import RESULTS as _RESULTS
 from .._integrate import _C_SLIP, _C_SLIP_END, _cast_osc, active_lanes, RESULTS, STOP_SECTION
@@ -108,13 +109,15 @@ def _return_map_impl(osc, A, dt, max_steps, solver):
     return image, period, vmax, vmin, touched, result
 
 
-@eqx.filter_jit
-def _return_map_jit(osc, A, dt, max_steps, solver, derivative):
+def _return_map_body(osc, A, dt, max_steps, solver, derivative):
     f = lambda a: _return_map_impl(osc, a, dt, max_steps, solver)  # noqa: E731
     if derivative:
         out, tan = jax.jvp(f, (A,), (jnp.ones_like(A),))
         return out, tan[0]
     return f(A), None
+
+
+_return_map_jit = eqx.filter_jit(_return_map_body)
 
 
 def return_map(
@@ -153,8 +156,13 @@ def return_map(
         raise ValueError("amplitudes must be > 0 (section amplitude A = xi - xi_S)")
     dt = default_dt(dt, solver)
     ms = max_steps_for(max_time, dt)
-    (image, period, vmax, vmin, touched, result), der = _return_map_jit(
-        plain(osc), A, *traced(osc, dt, ms), solver, derivative
+    (image, period, vmax, vmin, touched, result), der = _aot.call(
+        _aot.plain_name("orbits.return_map", solver, bool(derivative)),
+        lambda o, a, d, m: _return_map_body(o, a, d, m, solver, derivative),
+        lambda o, a, d, m: _return_map_jit(o, a, d, m, solver, derivative),
+        plain(osc),
+        A,
+        *traced(osc, dt, ms),
     )
     return ReturnMap(
         amplitude=jnp.broadcast_to(A, image.shape),

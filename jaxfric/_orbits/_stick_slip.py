@@ -9,8 +9,10 @@ import jax
 import jax.lax as lax
 import jax.numpy as jnp
 import numpy as np
+from equinox._enum import EnumerationItem
 from jaxtyping import ArrayLike
 
+from .. import _aot
 from .._checks import is_concrete
 from .._enum import report_failures, RESULTS
 from .._friction import Tabulated
@@ -186,6 +188,11 @@ _stick_slip_jit = eqx.filter_jit(_stick_slip_impl)
 _LANE_BUCKET = 32
 
 
+def _codes(r: dict) -> dict:
+    # the result item as its index array (a kernel kept on disk returns plain containers)
+    return dict(r, result=r["result"]._value)
+
+
 def _stick_slip_lanes(posc, dt, max_steps, solver):
     """`_stick_slip_jit` of a plain oscillator on a power of two of lanes (at least
     `_LANE_BUCKET`, a scalar oscillator is one lane; padded with copies of the last): every
@@ -200,7 +207,15 @@ def _stick_slip_lanes(posc, dt, max_steps, solver):
         return _stick_slip_jit(posc, dt, max_steps, solver)
     idx = np.minimum(np.arange(max(_LANE_BUCKET, 1 << max(n - 1, 0).bit_length())), n - 1)
     lanes = [jax.device_put(np.broadcast_to(np.asarray(x), shape).reshape(-1)[idx]) for x in leaves]
-    out = _stick_slip_jit(jax.tree.unflatten(treedef, lanes), dt, max_steps, solver)
+    out = _aot.call(
+        _aot.plain_name("orbits.stick_slip", solver),
+        lambda o, d, m: _codes(_stick_slip_impl(o, d, m, solver)),
+        lambda o, d, m: _codes(_stick_slip_jit(o, d, m, solver)),
+        jax.tree.unflatten(treedef, lanes),
+        dt,
+        max_steps,
+    )
+    out["result"] = EnumerationItem(out["result"], RESULTS)
     return jax.tree.map(
         lambda y: jax.device_put(np.asarray(y)[:n].reshape(shape + np.shape(y)[1:])), out
     )
