@@ -17,6 +17,7 @@ import numpy as np
 from jax.sharding import Mesh, PartitionSpec as P
 from jaxtyping import Array, ArrayLike
 
+from .. import _aot
 from .._checks import is_concrete
 from .._deprecated import warn_deprecated
 from .._enum import EnumerationItem, report_failures, RESULTS as _RESULTS
@@ -645,6 +646,10 @@ def simulate(
     if per_lane:
         posc = lanes_of(posc, batch_shape)  # parameter leaves of shape (n,), sliced per chunk
 
+    # the kernel kept on disk whole (`_aot`) where its settings are plain values
+    kernel = None
+    if n_dev == 1 and type(tab) is ButcherTableau:
+        kernel = _aot.plain_name("integrate.simulate", repr(config))
     outs = []
     for start in range(0, n, chunk):
         m = min(chunk, n - start)
@@ -656,7 +661,21 @@ def simulate(
                 posc,
                 is_leaf=_is_curve,
             )
-        outs.append(_solve_chunk(o_osc, xi0, v0, t0a, t1a, dta, ts, epsa, config, devices))
+        outs.append(
+            _aot.call(
+                kernel,
+                lambda *a: _solve_lanes(*a, config),
+                lambda *a: _solve_chunk(*a, config, devices),
+                o_osc,
+                xi0,
+                v0,
+                t0a,
+                t1a,
+                dta,
+                ts,
+                epsa,
+            )
+        )
     out = _assemble(tuple(outs), n - (len(outs) - 1) * chunk, save_ts, tuple(batch_shape))
     sol = Solution(
         ts=ts,
