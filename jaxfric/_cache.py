@@ -128,7 +128,9 @@ def enable_compilation_cache(path=None) -> pathlib.Path | None:
     `path` is given.
 
     Safe when several processes share the folder: entries are written to a temporary file and
-    renamed into place, so a process never reads a half-written entry.
+    renamed into place, so a process never reads a half-written entry. The kernels of the first
+    answers are also kept whole in its sub-folder ``jaxfric-aot`` (see `jaxfric._aot`), so that
+    a new process does not trace them again.
     """
     if _cache_disabled_by_env():
         return None
