@@ -46,10 +46,14 @@ def _source_hash() -> str:
     if not _SOURCE:
         root = pathlib.Path(__file__).resolve().parent
         h = hashlib.sha256()
-        for p in sorted(root.rglob("*.py")):
-            h.update(str(p.relative_to(root)).encode())
-            h.update(p.read_bytes())
-        _SOURCE.append(h.hexdigest())
+        try:
+            for p in sorted(root.rglob("*.py")):
+                h.update(str(p.relative_to(root)).encode())
+                h.update(p.read_bytes())
+            digest = h.hexdigest()
+        except OSError:  # the source cannot be read: keys of this process only, never reused
+            digest = os.urandom(16).hex()
+        _SOURCE.append(digest)
     return _SOURCE[0]
 
 
