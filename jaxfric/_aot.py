@@ -47,11 +47,14 @@ def _source_hash() -> str:
         root = pathlib.Path(__file__).resolve().parent
         h = hashlib.sha256()
         try:
-            for p in sorted(root.rglob("*.py")):
+            files = sorted(root.rglob("*.py"))
+            for p in files:
                 h.update(str(p.relative_to(root)).encode())
                 h.update(p.read_bytes())
-            digest = h.hexdigest()
-        except OSError:  # the source cannot be read: keys of this process only, never reused
+            digest = h.hexdigest() if files else None
+        except OSError:
+            digest = None
+        if digest is None:  # the source cannot be read: keys of this process only, never reused
             digest = os.urandom(16).hex()
         _SOURCE.append(digest)
     return _SOURCE[0]
