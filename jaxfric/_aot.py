@@ -121,37 +121,38 @@ def _load_or_compile(name, fn, leaves, treedef, avals):
 
     folder = _folder()
     path = folder / f"{_disk_key(name, treedef, avals)}{_SUFFIX}"
-    exe = None
     if path.exists():
         try:
             payload, in_tree, out_tree = pickle.loads(path.read_bytes())
-            exe = se.deserialize_and_load(payload, in_tree, out_tree)
+            return _FromDisk(se.deserialize_and_load(payload, in_tree, out_tree), path)
         except Exception:  # unreadable or stale: compile it again
-            exe = None
-    if exe is None:
-
-        def flat(*xs):
-            return fn(*jax.tree.unflatten(treedef, xs))
-
-        exe = jax.jit(flat).lower(*leaves).compile()
-        try:
-            if not _builtin_tree(exe.out_tree):
-                return exe  # (a pickled custom node does not unflatten: kept in memory only)
-            data = pickle.dumps(se.serialize(exe))
-            folder.mkdir(parents=True, exist_ok=True, mode=0o700)
-            fd, tmp = tempfile.mkstemp(dir=str(folder), prefix=".tmp-", suffix=".part")
-            try:
-                with os.fdopen(fd, "wb") as f:
-                    f.write(data)
-                os.replace(tmp, path)
-            except BaseException:
-                try:
-                    os.unlink(tmp)
-                except OSError:
-                    pass
-                raise
-        except Exception:  # not serialisable, or the folder is not writable: just run it
             pass
+
+    def flat(*xs):
+        return fn(*jax.tree.unflatten(treedef, xs))
+
+    hits = _cache_hits()
+    exe = jax.jit(flat).lower(*leaves).compile()
+    # An executable that JAX read from its own cache is not written again: serialised a
+    # second time it can lack compiled functions. Only fresh compilations are kept.
+    if _cache_hits() != hits or not _builtin_tree(exe.out_tree):
+        return exe  # (a pickled custom node does not unflatten either: in memory only)
+    try:
+        data = pickle.dumps(se.serialize(exe))
+        folder.mkdir(parents=True, exist_ok=True, mode=0o700)
+        fd, tmp = tempfile.mkstemp(dir=str(folder), prefix=".tmp-", suffix=".part")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+            os.replace(tmp, path)
+        except BaseException:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+            raise
+    except Exception:  # not serialisable, or the folder is not writable: just run it
+        pass
     return exe
 
 
@@ -179,6 +180,51 @@ def plain_name(*parts) -> str | None:
     return "/".join(map(str, parts))
 
 
+class _FromDisk:
+    """An executable read from disk: its first call is checked (run to completion); if it
+    fails, the entry is removed and the caller compiles the kernel as usual."""
+
+    def __init__(self, exe, path):
+        self.exe, self.path, self.checked = exe, path, False
+
+    def __call__(self, *leaves):
+        if self.checked:
+            return self.exe(*leaves)
+        try:
+            out = jax.block_until_ready(self.exe(*leaves))
+        except Exception:
+            try:
+                self.path.unlink()
+            except OSError:
+                pass
+            raise _Unusable from None
+        self.checked = True
+        return out
+
+
+class _Unusable(Exception):
+    pass
+
+
+_HITS = threading.local()
+
+
+def _count_hit(event, **kwargs):
+    if event == "/jax/compilation_cache/cache_hits":
+        _HITS.n = getattr(_HITS, "n", 0) + 1
+
+
+def _cache_hits() -> int:
+    """Persistent-cache hits of JAX on this thread so far."""
+    if not _LISTENING:
+        jax.monitoring.register_event_listener(_count_hit)
+        _LISTENING.append(True)
+    return getattr(_HITS, "n", 0)
+
+
+_LISTENING: list = []
+
+
 def prepare(name: str, fn, *args) -> bool:
     """Load or compile the executable of `fn(*args)` without running it (for a background
     thread); False where `call` would not use a kept executable."""
@@ -196,4 +242,9 @@ def call(name: str, fn, jitted, *args):
     leaves, treedef = jax.tree.flatten(args)
     if name is None or _folder() is None or not _eligible(leaves):
         return jitted(*args)
-    return _compiled(name, fn, leaves, treedef)(*leaves)
+    try:
+        return _compiled(name, fn, leaves, treedef)(*leaves)
+    except _Unusable:
+        with _LOCK:
+            _LOADED.pop((name, treedef, tuple(_aval(x) for x in leaves)), None)
+        return jitted(*args)

@@ -165,3 +165,19 @@ def test_basins_from_kept_executables_match(tmp_path, monkeypatch):
         np.testing.assert_array_equal(np.asarray(bm.labels), np.asarray(ref.labels))
         np.testing.assert_array_equal(bm.attractors.interval_bounds, ref.attractors.interval_bounds)
     assert len(list((tmp_path / "aot").iterdir())) == 2
+
+
+def test_executable_read_from_jax_cache_is_not_kept(tmp_path, monkeypatch):
+    # an executable that JAX read back from its own cache is only used in memory (serialised
+    # again it can lack compiled functions)
+    from jaxfric import _aot
+
+    monkeypatch.setattr(_aot, "_folder", lambda: tmp_path / "aot")
+    monkeypatch.setattr(_aot, "_LOADED", {})
+    hits = iter(range(100))
+    monkeypatch.setattr(_aot, "_cache_hits", lambda: next(hits))
+    f = lambda x: jnp.cos(x) + 1.0  # noqa: E731
+    x = jnp.linspace(0.0, 1.0, 5)
+    got = _aot.call("test.g", f, jax.jit(f), x)
+    np.testing.assert_array_equal(np.asarray(got), np.asarray(jax.jit(f)(x)))
+    assert not (tmp_path / "aot").exists() or not list((tmp_path / "aot").iterdir())
