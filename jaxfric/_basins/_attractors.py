@@ -28,12 +28,14 @@ from __future__ import annotations
 
 import collections
 import functools
+import threading
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import _aot
 from .._checks import is_concrete
 from .._deprecated import renamed_kwargs, warn_deprecated
 from .._enum import RESULTS as _RESULTS
@@ -68,8 +70,7 @@ _REC_LANES = MAX_CYCLES  # lanes whose states are recorded
 _SWITCH = ExactSwitch(tab=RK4, stop_at_section=True, stop_at_stick=True)
 
 
-@eqx.filter_jit
-def _section_jit(osc, xi, v, dt, t_cap, stop_section, stop_reverse):
+def _section_impl(osc, xi, v, dt, t_cap, stop_section, stop_reverse):
     """Core lanes from `(xi, v)`, stepped with the labellers' switch until each lands on the
     section (if `stop_section`; else it goes on), sticks, reverses (if `stop_reverse`),
     fails or reaches `t_cap`. The first `_REC_LANES` lanes record `(t, xi, v)` after every
@@ -141,6 +142,9 @@ def _section_jit(osc, xi, v, dt, t_cap, stop_section, stop_reverse):
     return c["status"], c["A_first"], c["t_end"], c["xi_end"], c["nrev"], c["rec"], c["nrec"]
 
 
+_section_jit = eqx.filter_jit(_section_impl)
+
+
 def _plain(osc):
     """The oscillator without physical scales and with strongly typed parameters of one dtype
     (neither enters the dynamics; so one compiled kernel serves every oscillator of a law
@@ -168,10 +172,12 @@ def osc_constants(osc) -> dict:
     law type (the same operations as the oscillator's methods; evaluated eagerly they would
     compile one kernel per operation)."""
     global _CONSTANTS_LAST
-    if _CONSTANTS_LAST[0] is not osc:
+    last = _CONSTANTS_LAST  # read once: another thread may replace it meanwhile
+    if last[0] is not osc:
         vals = _constants_jit(_plain(osc))
-        _CONSTANTS_LAST = (osc, dict(zip(("xs", "mu0", "x_exit", "k1"), map(float, vals))))
-    return _CONSTANTS_LAST[1]
+        last = (osc, dict(zip(("xs", "mu0", "x_exit", "k1"), map(float, vals))))
+        _CONSTANTS_LAST = last
+    return last[1]
 
 
 _PLAIN_LAST = (None, None)  # the last oscillator `_run` saw and its `_plain` form
@@ -184,9 +190,11 @@ def _run(osc, xi, v, *, dt, t_cap, stop_section=True, stop_reverse=True):
     n = xi.shape[0]
     dtype = np.dtype(jnp.result_type(osc.D))
     global _PLAIN_LAST
-    if _PLAIN_LAST[0] is not osc:  # a search calls this many times with one oscillator
-        _PLAIN_LAST = (osc, _plain(osc))
-    po = _PLAIN_LAST[1]
+    last = _PLAIN_LAST  # read once: another thread may replace it meanwhile
+    if last[0] is not osc:  # a search calls this many times with one oscillator
+        last = (osc, _plain(osc))
+        _PLAIN_LAST = last
+    po = last[1]
     # numpy inputs: the kernel call transfers them (cheaper than one jnp.asarray each)
     scalars = (
         np.asarray(dt, dtype),
@@ -200,7 +208,7 @@ def _run(osc, xi, v, *, dt, t_cap, stop_section=True, stop_reverse=True):
         vb = np.full(_PAD, v[s] if n else 0.0, dtype)
         k = min(_PAD, n - s)
         xb[:k], vb[:k] = xi[s : s + k], v[s : s + k]
-        out = _section_jit(po, xb, vb, *scalars)
+        out = _aot.call("basins.section", _section_impl, _section_jit, po, xb, vb, *scalars)
         outs.append([np.asarray(o) for o in out] + [k])
     status = np.concatenate([o[0][: o[-1]] for o in outs])
     A_first = np.concatenate([o[1][: o[-1]] for o in outs])
@@ -377,11 +385,13 @@ def _memo_key(osc, method, dt, max_time, n_scan, cycles, cycle_search):
 
 _MEMO: collections.OrderedDict = collections.OrderedDict()
 _MEMO_SIZE = 64
+_MEMO_LOCK = threading.Lock()  # the memo may be used from several threads
 
 
 def clear_attractor_memo() -> None:
     """Forget the attractors remembered by [`jaxfric.find_attractors`][]."""
-    _MEMO.clear()
+    with _MEMO_LOCK:
+        _MEMO.clear()
 
 
 @renamed_kwargs(t_max="max_time")
@@ -422,14 +432,17 @@ def find_attractors(
     if method not in ("fast", "brute"):
         raise ValueError(f"method must be 'fast' or 'brute', got {method!r}")
     key = _memo_key(osc, method, dt, max_time, n_scan, cycles, cycle_search) if memo else None
-    if key is not None and key in _MEMO:
-        _MEMO.move_to_end(key)
-        return _MEMO[key]
+    if key is not None:
+        with _MEMO_LOCK:
+            if key in _MEMO:
+                _MEMO.move_to_end(key)
+                return _MEMO[key]
     att = _find_attractors(osc, method, dt, max_time, n_scan, cycles, cycle_search)
     if key is not None:
-        _MEMO[key] = att
-        while len(_MEMO) > _MEMO_SIZE:
-            _MEMO.popitem(last=False)
+        with _MEMO_LOCK:
+            _MEMO[key] = att
+            while len(_MEMO) > _MEMO_SIZE:
+                _MEMO.popitem(last=False)
     return att
 
 

@@ -9,8 +9,10 @@ import jax
 import jax.lax as lax
 import jax.numpy as jnp
 import numpy as np
+from equinox._enum import EnumerationItem
 from jaxtyping import ArrayLike
 
+from .. import _aot
 from .._checks import is_concrete
 from .._enum import report_failures, RESULTS
 from .._friction import Tabulated
@@ -181,13 +183,21 @@ def _stick_slip_impl(osc, dt, max_steps, solver):
 
 
 _stick_slip_jit = eqx.filter_jit(_stick_slip_impl)
-_LANE_BUCKET = 16
+# the smallest lane count: a scalar cycle and a branch of up to 32 values (a bifurcation
+# diagram's grid) share one compilation; the extra lanes cost little in the loop
+_LANE_BUCKET = 32
+
+
+def _codes(r: dict) -> dict:
+    # the result item as its index array (a kernel kept on disk returns plain containers)
+    return dict(r, result=r["result"]._value)
 
 
 def _stick_slip_lanes(posc, dt, max_steps, solver):
-    """`_stick_slip_jit` of a plain oscillator on a power of two of lanes (at least 16, a
-    scalar oscillator is one lane; padded with copies of the last): every batch up to 16
-    shares one compilation. Each lane's result depends on that lane only."""
+    """`_stick_slip_jit` of a plain oscillator on a power of two of lanes (at least
+    `_LANE_BUCKET`, a scalar oscillator is one lane; padded with copies of the last): every
+    batch up to that size shares one compilation. Each lane's result depends on that lane
+    only."""
     leaves, treedef = jax.tree.flatten(posc)
     if isinstance(posc.law, Tabulated) or not all(is_concrete(x) for x in leaves):
         return _stick_slip_jit(posc, dt, max_steps, solver)
@@ -197,9 +207,34 @@ def _stick_slip_lanes(posc, dt, max_steps, solver):
         return _stick_slip_jit(posc, dt, max_steps, solver)
     idx = np.minimum(np.arange(max(_LANE_BUCKET, 1 << max(n - 1, 0).bit_length())), n - 1)
     lanes = [jax.device_put(np.broadcast_to(np.asarray(x), shape).reshape(-1)[idx]) for x in leaves]
-    out = _stick_slip_jit(jax.tree.unflatten(treedef, lanes), dt, max_steps, solver)
+    out = _aot.call(
+        _aot.plain_name("orbits.stick_slip", solver),
+        lambda o, d, m: _codes(_stick_slip_impl(o, d, m, solver)),
+        lambda o, d, m: _codes(_stick_slip_jit(o, d, m, solver)),
+        jax.tree.unflatten(treedef, lanes),
+        dt,
+        max_steps,
+    )
+    out["result"] = EnumerationItem(out["result"], RESULTS)
     return jax.tree.map(
         lambda y: jax.device_put(np.asarray(y)[:n].reshape(shape + np.shape(y)[1:])), out
+    )
+
+
+def _amplitudes(r) -> dict:
+    """The velocity and position amplitudes from the extrema: in numpy when the extrema are
+    concrete (the same IEEE operations as `jnp`, without compiling one kernel per operation),
+    else traced."""
+    ext = (r["velocity_max"], r["velocity_min"], r["xi_max"], r["xi_min"])
+    if all(is_concrete(x) for x in ext):
+        vmax, vmin, xmax, xmin = (np.asarray(x) for x in ext)
+        return dict(
+            amplitude=jax.device_put(np.maximum(np.abs(vmax), np.abs(vmin))),
+            position_amplitude=jax.device_put(0.5 * (xmax - xmin)),
+        )
+    vmax, vmin, xmax, xmin = ext
+    return dict(
+        amplitude=jnp.maximum(jnp.abs(vmax), jnp.abs(vmin)), position_amplitude=0.5 * (xmax - xmin)
     )
 
 
@@ -236,8 +271,7 @@ def stick_slip_cycle(
     dt = default_dt(dt, solver)
     ms = max_steps_for(max_time, dt)
     r = _stick_slip_lanes(plain(osc), *traced(osc, dt, ms), solver)
-    amp = jnp.maximum(jnp.abs(r["velocity_max"]), jnp.abs(r["velocity_min"]))
-    ss = StickSlipCycle(amplitude=amp, position_amplitude=0.5 * (r["xi_max"] - r["xi_min"]), **r)
+    ss = StickSlipCycle(**_amplitudes(r), **r)
     return report_failures(
         "stick_slip_cycle",
         ss.result,

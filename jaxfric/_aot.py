@@ -1,0 +1,250 @@
+"""Whole compiled kernels kept on disk, so that a new process skips tracing and lowering too.
+
+JAX's persistent compilation cache (see `_cache`) keys an executable by the lowered program:
+a new process still traces and lowers every kernel to find its entry, which is most of the
+time of a warm first call. For the few kernels of the first answers (the basin labeller and the
+attractor search's section kernel) jaxfric also keeps the serialised executable under a key
+computed without tracing: the kernel's name, the source of the whole jaxfric package, the JAX
+and jaxlib versions, the JAX settings that change a program, the devices, and the structure
+(pickled, static values included), shapes and dtypes of the arguments. Editing any jaxfric
+source file, or changing JAX, gives new keys.
+
+Only used while the persistent cache is on (entries go to ``<cache folder>/jaxfric-aot``),
+for arguments that are all arrays on the default device, outside tracing; otherwise, and when
+an entry cannot be read, the kernel is compiled as usual. Entries are written to a temporary
+file and renamed into place, as the cache's.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import pathlib
+import pickle
+import tempfile
+import threading
+
+import jax
+import numpy as np
+
+
+_LOADED: dict = {}  # (name, treedef, avals) -> compiled executable, in this process
+_LOCK = threading.Lock()
+_KEY_LOCKS: dict = {}
+_SOURCE: list = []  # the package's source hash, computed once
+_SUFFIX = ".jaxfric-exe"
+
+
+def _folder() -> pathlib.Path | None:
+    if not jax.config.jax_enable_compilation_cache:
+        return None
+    d = jax.config.jax_compilation_cache_dir
+    return pathlib.Path(d) / "jaxfric-aot" if d else None
+
+
+def _source_hash() -> str:
+    if not _SOURCE:
+        root = pathlib.Path(__file__).resolve().parent
+        h = hashlib.sha256()
+        try:
+            files = sorted(root.rglob("*.py"))
+            for p in files:
+                h.update(str(p.relative_to(root)).encode())
+                h.update(p.read_bytes())
+            digest = h.hexdigest() if files else None
+        except OSError:
+            digest = None
+        if digest is None:  # the source cannot be read: keys of this process only, never reused
+            digest = os.urandom(16).hex()
+        _SOURCE.append(digest)
+    return _SOURCE[0]
+
+
+def _disk_key(name, treedef, avals) -> str:
+    import jaxlib
+
+    devices = jax.devices()
+    parts = (
+        name,
+        _source_hash(),
+        jax.__version__,
+        jaxlib.__version__,
+        hashlib.sha256(pickle.dumps(treedef)).hexdigest(),
+        avals,
+        bool(jax.config.jax_enable_x64),
+        str(jax.config.jax_default_matmul_precision),
+        os.environ.get("XLA_FLAGS", ""),
+        tuple((d.platform, d.device_kind) for d in devices),
+        len(devices),
+        jax.process_count(),
+    )
+    return hashlib.sha256(repr(parts).encode()).hexdigest()
+
+
+def _eligible(leaves) -> bool:
+    dev = jax.devices()[0]
+    for x in leaves:
+        if isinstance(x, np.ndarray):
+            continue
+        if not isinstance(x, jax.Array) or isinstance(x, jax.core.Tracer):
+            return False
+        if x.devices() != {dev}:
+            return False
+    return True
+
+
+def _aval(x) -> tuple:
+    weak = bool(getattr(getattr(x, "aval", None), "weak_type", False))
+    return (tuple(np.shape(x)), str(x.dtype), weak)
+
+
+def _compiled(name, fn, leaves, treedef):
+    """The executable of `fn` for these arguments: from this process, from disk, or compiled
+    (and then written)."""
+    avals = tuple(_aval(x) for x in leaves)
+    mem_key = (name, treedef, avals)
+    exe = _LOADED.get(mem_key)
+    if exe is not None:
+        return exe
+    with _LOCK:  # one lock per kernel: a second thread waits for the first one's executable
+        lock = _KEY_LOCKS.setdefault(mem_key, threading.Lock())
+    with lock:
+        exe = _LOADED.get(mem_key)
+        if exe is None:
+            exe = _load_or_compile(name, fn, leaves, treedef, avals)
+            _LOADED[mem_key] = exe
+    return exe
+
+
+def _load_or_compile(name, fn, leaves, treedef, avals):
+    from jax.experimental import serialize_executable as se
+
+    folder = _folder()
+    path = folder / f"{_disk_key(name, treedef, avals)}{_SUFFIX}"
+    if path.exists():
+        try:
+            payload, in_tree, out_tree = pickle.loads(path.read_bytes())
+            return _FromDisk(se.deserialize_and_load(payload, in_tree, out_tree), path)
+        except Exception:  # unreadable or stale: compile it again
+            pass
+
+    def flat(*xs):
+        return fn(*jax.tree.unflatten(treedef, xs))
+
+    hits = _cache_hits()
+    exe = jax.jit(flat).lower(*leaves).compile()
+    # An executable that JAX read from its own cache is not written again: serialised a
+    # second time it can lack compiled functions. Only fresh compilations are kept.
+    if _cache_hits() != hits or not _builtin_tree(exe.out_tree):
+        return exe  # (a pickled custom node does not unflatten either: in memory only)
+    try:
+        data = pickle.dumps(se.serialize(exe))
+        folder.mkdir(parents=True, exist_ok=True, mode=0o700)
+        fd, tmp = tempfile.mkstemp(dir=str(folder), prefix=".tmp-", suffix=".part")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+            os.replace(tmp, path)
+        except BaseException:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+            raise
+    except Exception:  # not serialisable, or the folder is not writable: just run it
+        pass
+    return exe
+
+
+def _builtin_tree(treedef) -> bool:
+    """Whether `treedef` has only tuples, lists, dicts and None as nodes."""
+    probe = jax.tree.unflatten(treedef, [0] * treedef.num_leaves)
+
+    def ok(x):
+        if x is None or isinstance(x, int):
+            return True
+        if type(x) in (tuple, list):
+            return all(ok(y) for y in x)
+        if type(x) is dict:
+            return all(ok(y) for y in x.values())
+        return False
+
+    return ok(probe)
+
+
+def plain_name(*parts) -> str | None:
+    """A kernel name from its static settings, or None (use the plain path) unless they are
+    all strings, integers, booleans or None (whose text says all of their value)."""
+    if not all(p is None or isinstance(p, str | int | bool) for p in parts):
+        return None
+    return "/".join(map(str, parts))
+
+
+class _FromDisk:
+    """An executable read from disk: its first call is checked (run to completion); if it
+    fails, the entry is removed and the caller compiles the kernel as usual."""
+
+    def __init__(self, exe, path):
+        self.exe, self.path, self.checked = exe, path, False
+
+    def __call__(self, *leaves):
+        if self.checked:
+            return self.exe(*leaves)
+        try:
+            out = jax.block_until_ready(self.exe(*leaves))
+        except Exception:
+            try:
+                self.path.unlink()
+            except OSError:
+                pass
+            raise _Unusable from None
+        self.checked = True
+        return out
+
+
+class _Unusable(Exception):
+    pass
+
+
+_HITS = threading.local()
+
+
+def _count_hit(event, **kwargs):
+    if event == "/jax/compilation_cache/cache_hits":
+        _HITS.n = getattr(_HITS, "n", 0) + 1
+
+
+def _cache_hits() -> int:
+    """Persistent-cache hits of JAX on this thread so far."""
+    if not _LISTENING:
+        jax.monitoring.register_event_listener(_count_hit)
+        _LISTENING.append(True)
+    return getattr(_HITS, "n", 0)
+
+
+_LISTENING: list = []
+
+
+def prepare(name: str, fn, *args) -> bool:
+    """Load or compile the executable of `fn(*args)` without running it (for a background
+    thread); False where `call` would not use a kept executable."""
+    leaves, treedef = jax.tree.flatten(args)
+    if _folder() is None or not _eligible(leaves):
+        return False
+    _compiled(name, fn, leaves, treedef)
+    return True
+
+
+def call(name: str, fn, jitted, *args):
+    """`jitted(*args)`, with `jitted` the compiled form of `fn`; run from a kept executable
+    while the persistent cache is on. `name` names the kernel together with every closed-over
+    setting of `fn` that its arguments do not carry."""
+    leaves, treedef = jax.tree.flatten(args)
+    if name is None or _folder() is None or not _eligible(leaves):
+        return jitted(*args)
+    try:
+        return _compiled(name, fn, leaves, treedef)(*leaves)
+    except _Unusable:
+        with _LOCK:
+            _LOADED.pop((name, treedef, tuple(_aval(x) for x in leaves)), None)
+        return jitted(*args)
