@@ -21,7 +21,6 @@ import hashlib
 import os
 import pathlib
 import pickle
-import tempfile
 import threading
 
 import jax
@@ -140,17 +139,9 @@ def _load_or_compile(name, fn, leaves, treedef, avals):
     try:
         data = pickle.dumps(se.serialize(exe))
         folder.mkdir(parents=True, exist_ok=True, mode=0o700)
-        fd, tmp = tempfile.mkstemp(dir=str(folder), prefix=".tmp-", suffix=".part")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                f.write(data)
-            os.replace(tmp, path)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-            raise
+        from ._cache import write_atomic
+
+        write_atomic(path, data)
     except Exception:  # not serialisable, or the folder is not writable: just run it
         pass
     return exe

@@ -73,20 +73,26 @@ def _atomic_cache_class():
             final = pathlib.Path(self.path) / f"{key}{_ENTRY_SUFFIX}"
             if final.exists():
                 return
-            # The temporary name does not end in "-cache", so no reader ever opens it.
-            fd, tmp = tempfile.mkstemp(dir=str(self.path), prefix=".tmp-", suffix=".part")
-            try:
-                with os.fdopen(fd, "wb") as f:
-                    f.write(value)
-                os.replace(tmp, final)
-            except BaseException:
-                try:
-                    os.unlink(tmp)
-                except OSError:
-                    pass
-                raise
+            write_atomic(final, value)
 
     return _AtomicFileCache
+
+
+def write_atomic(final: pathlib.Path, data: bytes) -> None:
+    """Write `data` to `final` through a temporary file in the same folder and a rename, so a
+    reader in another process sees either no file or the whole file. The temporary name
+    (".tmp-*.part") matches no entry suffix, so no reader ever opens it."""
+    fd, tmp = tempfile.mkstemp(dir=str(final.parent), prefix=".tmp-", suffix=".part")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, final)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
 
 
 def _install_atomic_cache(path: pathlib.Path) -> bool:
