@@ -26,6 +26,8 @@ import threading
 import jax
 import numpy as np
 
+from ._cache import write_atomic
+
 
 _LOADED: dict = {}  # (name, treedef, avals) -> compiled executable, in this process
 _LOCK = threading.Lock()
@@ -139,8 +141,6 @@ def _load_or_compile(name, fn, leaves, treedef, avals):
     try:
         data = pickle.dumps(se.serialize(exe))
         folder.mkdir(parents=True, exist_ok=True, mode=0o700)
-        from ._cache import write_atomic
-
         write_atomic(path, data)
     except Exception:  # not serialisable, or the folder is not writable: just run it
         pass
