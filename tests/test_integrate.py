@@ -468,6 +468,39 @@ def test_lane_step_loop_matches_simulate():
     np.testing.assert_array_equal(np.asarray(st.t), 10.0)
 
 
+@pytest.mark.parametrize(
+    "dtype, kwargs",
+    [
+        (jnp.float64, dict(t1=30.0)),
+        pytest.param(jnp.float32, dict(t1=30.0), marks=pytest.mark.slow),
+        pytest.param(
+            jnp.float64,
+            dict(t1=30.0, saveat=jf.SaveAt(ts=jnp.linspace(0.0, 30.0, 401))),
+            marks=pytest.mark.slow,
+        ),
+        pytest.param(jnp.float64, dict(t1=10.0, solver="dopri5", dt=0.02), marks=pytest.mark.slow),
+    ],
+)
+def test_ordinary_steps_equal_full_iterations(monkeypatch, dtype, kwargs):
+    # simulate's exact loop takes ordinary steps in the cheaper `ExactSwitch.advance`; the
+    # results must be those of full iterations only, bit for bit (sticks, reversals, stick
+    # exits, save times and touches included)
+    osc = paper_osc(0.03)
+    xs = float(osc.steady_state())
+    rng = np.random.default_rng(3)
+    y0 = np.stack([xs + rng.uniform(-1.5, 1.5, 512), rng.uniform(-1.5, 1.5, 512)], -1)
+    y0[:4] = [[xs, 0.0], [xs + 0.2, float(osc.V0)], [-0.5, 1.5], [0.35, 0.1]]
+    y0 = jnp.asarray(y0, dtype)
+    t1 = kwargs.pop("t1")
+    monkeypatch.setattr(core._simulate, "_EXACT_SUBSTEPS", 1)
+    ref = jf.simulate(osc, y0, t1, **kwargs)
+    monkeypatch.setattr(core._simulate, "_EXACT_SUBSTEPS", 8)
+    fast = jf.simulate(osc, y0, t1, **kwargs)
+    assert int(np.max(np.asarray(ref.n_sticks))) >= 1
+    for f in ("ys", "modes", "y1", "mode1", "n_steps", "n_sticks", "first_stick_time"):
+        np.testing.assert_array_equal(np.asarray(getattr(fast, f)), np.asarray(getattr(ref, f)), f)
+
+
 # ---------------------------------------------------------------------- failures and validation
 def test_result_codes_and_throw():
     osc = paper_osc(0.03)

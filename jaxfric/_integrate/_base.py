@@ -61,7 +61,9 @@ class AbstractSwitch(eqx.Module):
     - `propose(osc, st, t_target, dt) -> Proposal`: the RK step and the case code per lane;
     - `accept(osc, st, pr, t_target) -> (LaneState, moved)`: apply it (`moved`: the lanes whose
       clock advanced);
-    - `step(osc, st, t_target, dt)`: both.
+    - `step(osc, st, t_target, dt)`: both;
+    - `advance(osc, st, t_target, dt, n)`: up to `n` ordinary steps per lane, the same values
+      as `step` at less cost (a loop runs a `step` and then `advance`).
 
     `osc` must already have the lanes' floating dtype (`_lanes._cast_osc`); `t_target` is a
     per-lane array.
@@ -77,3 +79,10 @@ class AbstractSwitch(eqx.Module):
 
     def step(self, osc, st: LaneState, t_target, dt) -> tuple[LaneState, Array]:
         return self.accept(osc, st, self.propose(osc, st, t_target, dt), t_target)
+
+    def advance(self, osc, st: LaneState, t_target, dt, n: int) -> LaneState:
+        """Up to `n` ordinary steps of each lane (steps that `step` would take as they are: no
+        event, no truncation), up to its first other step, which is left to the next `step`.
+        The values are those `step` gives, so a loop may interleave the two freely; this is
+        the cheaper of the two. The default takes no step."""
+        return st

@@ -43,6 +43,7 @@ from ._events import _crossing_guess, _event_delta, _graze_bound, _graze_candida
 from ._lanes import (
     _clock_tick,
     _compensated_clock,
+    _nominal_step_at,
     _step_length,
     EV_GRAZE,
     EV_LINE,
@@ -346,6 +347,84 @@ def _exact_accept(
     return new, moved
 
 
+def _exact_advance(
+    osc,
+    st: LaneState,
+    t_target,
+    dt,
+    n: int,
+    tab: ButcherTableau,
+    stop_at_section: bool = False,
+    grazing: bool = True,
+    stats: bool = True,
+):
+    """Up to `n` steps of every lane as long as its `_exact_propose` case would be `_C_SLIP`
+    (a slip step that crosses nothing and is not truncated) or `_C_STUCK`, with the arithmetic
+    of `_exact_propose` and `_exact_accept`; a lane stops at its first other step (left to the
+    full iteration), and so does a lane whose step passes the cheap graze bound (the bound is
+    necessary). The loop carries only the fields such steps change."""
+    dtype = st.xi.dtype
+    sg = lax.stop_gradient
+    D, V0 = osc.D, osc.V0
+    mu0 = osc.mu_static
+    stick = st.mode == STICK
+    s = _direction(st.mode, dtype)
+    ready = (st.ev == EV_NONE) & (st.result == RESULTS.success) & (st.stop == STOP_NONE)
+    slip_lane = ready & ~stick
+    stick_lane = ready & stick
+    vV0 = jnp.broadcast_to(V0, st.v.shape).astype(dtype)
+
+    def accel(x, u):
+        return osc.acceleration(x, u, s)
+
+    def one(c):
+        t, t_c, xi, v, a, n_steps = c
+        trunc, h = _nominal_step_at(t, t_c, t_target, dt)
+        # (h is dt wherever a lane moves, but the array keeps the arithmetic of the full
+        # iteration: XLA reassociates products with a scalar)
+        xi1, v1, a1 = _rk(accel, xi, v, a, h, tab)
+
+        def decide(ops):
+            # 1: an ordinary slip step, 2: an ordinary stick step, 0: left to the full iteration
+            t, xi, v, a, xi1, v1, a1, h = ops
+            g0, g1 = _slip_margins(V0, s, v, v1)
+            delta, _, _ = _event_delta(V0, v1, a1)
+            finite = jnp.isfinite(xi1) & jnp.isfinite(v1) & jnp.isfinite(a1) & jnp.isfinite(delta)
+            go = (t < t_target) & ~trunc & (h > 0)
+            slip = slip_lane & go & finite & ~_crossed(g0, g1, h)
+            if grazing:
+                slip = slip & ~_graze_bound(sg(g0), sg(g1), sg(-s * h * a), sg(-s * h * a1))
+            if stop_at_section:
+                slip = slip & ~_sec_crossed(st.mode, v, v1, h)
+            stuck = stick_lane & go & ~(mu0 - 2.0 * D * V0 - xi <= V0 * h)
+            return jnp.where(slip, 1, jnp.where(stuck, 2, 0)).astype(jnp.int8)
+
+        # (a conditional's result is written out once: fused, XLA would recompute the test
+        # inside each of the state's updates; the predicate is never false for dt > 0)
+        ops = (t, xi, v, a, xi1, v1, a1, h)
+        code = lax.cond(dt > 0, decide, lambda ops: jnp.zeros(ops[0].shape, jnp.int8), ops)
+        slip = code == 1
+        stuck = code == 2
+        moved = slip | stuck
+        t_new, t_c_new = _clock_tick(t, t_c, h)
+        at_end = t_new >= t_target
+        t_new = jnp.where(moved, jnp.where(at_end, t_target, t_new), t)
+        if _compensated_clock(dtype):
+            t_c_new = jnp.where(moved, jnp.where(at_end, 0.0, t_c_new), t_c).astype(dtype)
+        else:
+            t_c_new = t_c
+        xi = jnp.where(slip, xi1, jnp.where(stuck, xi + V0 * h, xi))
+        v = jnp.where(slip, v1, jnp.where(stuck, vV0, v))
+        a = jnp.where(slip, a1, jnp.where(stuck, 0.0, a)).astype(dtype)
+        if stats:
+            n_steps = n_steps + moved.astype(jnp.int32)
+        return (t_new, t_c_new, xi, v, a, n_steps), moved
+
+    fields = (st.t, st.t_c, st.xi, st.v, st.a, st.n_steps)
+    c = lax.fori_loop(0, int(n), lambda _, c: one(c)[0], fields)
+    return eqx.tree_at(lambda x: (x.t, x.t_c, x.xi, x.v, x.a, x.n_steps), st, c)
+
+
 class ExactSwitch(AbstractSwitch):
     """The exact switch with tableau `tab`.
 
@@ -373,6 +452,11 @@ class ExactSwitch(AbstractSwitch):
             self.max_event_iterations,
             self.stop_at_section,
             self.grazing,
+        )
+
+    def advance(self, osc, st, t_target, dt, n):
+        return _exact_advance(
+            osc, st, t_target, dt, n, self.tab, self.stop_at_section, self.grazing, self.stats
         )
 
     def accept(self, osc, st, pr, t_target):

@@ -201,8 +201,13 @@ def _clock_slack(t_target):
 def _nominal_step(st: LaneState, t_target, dt):
     """Whether the step is truncated at the target, and the nominal step `min(dt, t_target - t)`
     (t the compensated clock)."""
-    rem = t_target - st.t
-    remaining = jnp.maximum(rem + st.t_c if _compensated_clock(rem.dtype) else rem, 0.0)
+    return _nominal_step_at(st.t, st.t_c, t_target, dt)
+
+
+def _nominal_step_at(t, t_c, t_target, dt):
+    """`_nominal_step` of a clock `t` with compensation `t_c`."""
+    rem = t_target - t
+    remaining = jnp.maximum(rem + t_c if _compensated_clock(rem.dtype) else rem, 0.0)
     trunc = remaining <= dt + _clock_slack(t_target)
     return trunc, jnp.where(trunc, remaining, dt)
 

@@ -265,6 +265,11 @@ class Solution(ResultModule):
         )
 
 
+# steps per iteration of the exact switch's loop: one full iteration (events, truncation,
+# saves), then up to 7 ordinary steps (`ExactSwitch.advance`)
+_EXACT_SUBSTEPS = 8
+
+
 class _Config(NamedTuple):
     switch: str
     tab: ButcherTableau
@@ -274,6 +279,7 @@ class _Config(NamedTuple):
     kind: str
     max_event_iterations: int
     grazing: bool = True
+    substeps: int = 1
 
 
 def _solve_lanes(osc, xi0, v0, t0, t1, dt, ts, eps, config: _Config):
@@ -328,8 +334,13 @@ def _solve_lanes(osc, xi0, v0, t0, t1, dt, ts, eps, config: _Config):
         st2, _ = sw.accept(osc, st, pr, tt)
         if config.save_ts:
             saves, k = save(saves, st2, k, st2.result == RESULTS.success)
+        tt2 = target(st2, k)
+        # then ordinary steps (no event, no save time) of the lanes that have them, at a
+        # fraction of the cost of a full iteration (see `AbstractSwitch.advance`)
+        if config.substeps > 1:
+            st2 = sw.advance(osc, st2, tt2, dt, config.substeps - 1)
         # the next iteration's RK proposal, carried (see _exact_accept)
-        return st2, k, saves, propose(st2, target(st2, k))
+        return st2, k, saves, propose(st2, tt2)
 
     def propose(st, tt):
         return sw.propose(osc, st, tt, dt)
@@ -542,7 +553,8 @@ def simulate(
       batches are processed chunk by chunk (memory bounded by one chunk), each chunk sharded
       over the devices.
     - `max_steps`: cap on loop iterations per chunk (default: about twice the number of steps,
-      plus room for events); lanes that do not reach `t1` get `RESULTS.max_steps_reached`.
+      plus room for events; an iteration of the exact switch takes up to 8 steps); lanes that
+      do not reach `t1` get `RESULTS.max_steps_reached`.
     - `kind`: loop kind of `equinox.internal.while_loop`: `"checkpointed"` (reverse mode,
       `jax.grad`/`jax.jacrev`), `"lax"` (forward mode, `jax.jvp`/`jax.jacfwd`) or `"bounded"`
       (both). Default `None`: `"lax"` when an input carries forward-mode tangents (under
@@ -648,6 +660,7 @@ def simulate(
         max_steps=int(max_steps),
         kind="plain" if plain_loop else kind,
         max_event_iterations=int(max_event_iterations),
+        substeps=_EXACT_SUBSTEPS if switch == "exact" else 1,
     )
     chunk = DEFAULT_CHUNK_SIZE if chunk_size is None else int(chunk_size)
     # a batch smaller than a chunk is padded to a power of two (>= 8 lanes), so that calls
