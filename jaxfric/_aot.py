@@ -22,6 +22,7 @@ import os
 import pathlib
 import pickle
 import threading
+import types
 
 import jax
 import numpy as np
@@ -163,12 +164,29 @@ def _builtin_tree(treedef) -> bool:
     return ok(probe)
 
 
+def _plain(p) -> bool:
+    """Whether the text of `p` says all of its value: None, a string, an integer, a boolean, a
+    float (its repr is exact), or a tuple of those."""
+    if p is None or type(p) in (str, int, bool, float):
+        return True
+    return type(p) is tuple and all(_plain(q) for q in p)
+
+
 def plain_name(*parts) -> str | None:
     """A kernel name from its static settings, or None (use the plain path) unless they are
-    all strings, integers, booleans or None (whose text says all of their value)."""
-    if not all(p is None or isinstance(p, str | int | bool) for p in parts):
+    all strings, integers, booleans, floats, None or tuples of those (whose text says all of
+    their value)."""
+    if not all(_plain(p) for p in parts):
         return None
-    return "/".join(map(str, parts))
+    return "/".join(map(repr, parts))
+
+
+def function_name(fn) -> str | None:
+    """`module.qualname` of a plain function defined at module level (no closure, not a bound
+    method, a partial or a lambda: its name says all of it), else None."""
+    if type(fn) is not types.FunctionType or fn.__closure__ or "<" in fn.__qualname__:
+        return None
+    return f"{fn.__module__}.{fn.__qualname__}"
 
 
 class _FromDisk:

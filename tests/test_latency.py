@@ -181,3 +181,50 @@ def test_executable_read_from_jax_cache_is_not_kept(tmp_path, monkeypatch):
     got = _aot.call("test.g", f, jax.jit(f), x)
     np.testing.assert_array_equal(np.asarray(got), np.asarray(jax.jit(f)(x)))
     assert not (tmp_path / "aot").exists() or not list((tmp_path / "aot").iterdir())
+
+
+def test_plain_name_says_the_whole_value():
+    from jaxfric import _aot
+    from jaxfric._averaging._common import chunk_size
+
+    assert _aot.plain_name("k", 0.1, (1e-6, 2.0), None, ("a", (3, True))) == (
+        "'k'/0.1/(1e-06, 2.0)/None/('a', (3, True))"
+    )
+    # different values, different names: 1 and 1.0 and True, a string with the separator
+    names = {_aot.plain_name(x) for x in (1, 1.0, True, "1", -0.0, 0.0)}
+    assert len(names) == 6
+    assert _aot.plain_name("a/b") != _aot.plain_name("a", "b")
+    for other in (np.float64(0.5), [1, 2], (1, [2]), jnp.ones(2), object()):
+        assert _aot.plain_name("k", other) is None
+    assert _aot.function_name(chunk_size) == "jaxfric._averaging._common.chunk_size"
+    k = 2
+    for fn in (lambda x: x, lambda x: x * k, np.sum, jnp.sin, jf.BeltOscillator.paper_example):
+        assert _aot.function_name(fn) is None
+
+
+def test_averaging_maps_from_kept_executables_match(tmp_path, monkeypatch, compiles):
+    # the chunk kernels of map_points and the single-oscillator averaging kernel, kept on disk
+    # (written, then read back without compiling), give the values of the plain kernels
+    from jaxfric import _aot
+
+    osc = jf.BeltOscillator.paper_example(D=0.04)
+    values = jnp.linspace(0.035, 0.06, 5)
+
+    def run():
+        abd = jf.averaged_bifurcation_diagram(osc, "D", values, n_scan=64, n_nodes=16)
+        av = jf.averaging(osc, n_scan=64, n_nodes=16)
+        return jax.tree.leaves((abd, av.amplitudes, av.slopes, av.cubic_coefficient))
+
+    ref = run()
+    monkeypatch.setattr(_aot, "_folder", lambda: tmp_path / "aot")
+    for i in range(2):
+        monkeypatch.setattr(_aot, "_LOADED", {})
+        compiles.clear()
+        got = run()
+        if i:
+            assert compiles == [], compiles
+        assert len(got) == len(ref)
+        for a, b in zip(got, ref):
+            assert np.asarray(a).dtype == np.asarray(b).dtype
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert len(list((tmp_path / "aot").iterdir())) >= 3

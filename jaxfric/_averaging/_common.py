@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import _aot
 from .._checks import is_concrete
 from .._friction import _float_array, Cubic, ExponentialDecay, RationalDecay, Tabulated
 from .._oscillator import (
@@ -115,9 +116,26 @@ def chunk_size(n: int, cost: int) -> int:
     return max(1, min(cap, need))
 
 
-@eqx.filter_jit
-def _chunk_kernel(fn, statics, shared, batched):
+def _chunk_body(fn, statics, shared, batched):
     return jax.vmap(lambda b: fn(b, shared, *statics))(batched)
+
+
+_chunk_kernel = eqx.filter_jit(_chunk_body)
+
+
+def _run_chunk(fn, statics, shared, batched):
+    """`_chunk_kernel(fn, statics, shared, batched)`, from an executable kept on disk (`_aot`)
+    where `fn` is a module-level function and `statics` plain values, so that a new process
+    neither traces nor lowers it."""
+    fname = _aot.function_name(fn)
+    name = None if fname is None else _aot.plain_name("averaging.map_points", fname, statics)
+    return _aot.call(
+        name,
+        lambda s, b: _chunk_body(fn, statics, s, b),
+        lambda s, b: _chunk_kernel(fn, statics, s, b),
+        shared,
+        batched,
+    )
 
 
 def map_points(fn, batched, shared=None, statics=(), *, cost=1, size=None):
@@ -145,7 +163,7 @@ def map_points(fn, batched, shared=None, statics=(), *, cost=1, size=None):
             batched,
         )
     outs = [
-        _chunk_kernel(
+        _run_chunk(
             fn, statics, shared, jax.tree.map(lambda x: x[i * size : (i + 1) * size], batched)
         )
         for i in range(n_chunks)

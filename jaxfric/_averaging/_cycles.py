@@ -14,6 +14,7 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, ArrayLike
 
+from .. import _aot
 from .._checks import check_positive, is_concrete
 from .._enum import CYCLE_VALIDITY, EnumerationItem, LegacyValidity
 from .._oscillator import BeltOscillator
@@ -436,7 +437,13 @@ def averaging(
         bool(find_cycles),
     )
     if shape == ():
-        core = _averaging_single(osc, bounds, *statics)
+        core = _aot.call(
+            _aot.plain_name("averaging.single", statics),
+            lambda o, b: _averaging_point(o, b, *statics),
+            lambda o, b: _averaging_single(o, b, *statics),
+            osc,
+            bounds,
+        )
     else:
         cost = int(n_scan) * int(n_nodes) * 3 if find_cycles else 8
         flat = map_points(_averaging_point, flatten(osc, shape), bounds, statics, cost=cost)
