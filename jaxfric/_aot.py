@@ -133,8 +133,9 @@ def _load_or_compile(name, fn, leaves, treedef, avals):
     def flat(*xs):
         return fn(*jax.tree.unflatten(treedef, xs))
 
-    hits = _cache_hits()
-    exe = jax.jit(flat).lower(*leaves).compile()
+    lowered = jax.jit(flat).lower(*leaves)
+    hits = _cache_hits()  # (after tracing: eager operations there can hit the cache too)
+    exe = lowered.compile()
     # An executable that JAX read from its own cache is not written again: serialised a
     # second time it can lack compiled functions. Only fresh compilations are kept.
     if _cache_hits() != hits or not _builtin_tree(exe.out_tree):
