@@ -8,6 +8,7 @@ presets, ranges, outputs, progress, logging) are in `_options`.
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import shlex
 import sys
@@ -60,6 +61,7 @@ def _prepare_runtime(args) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    entry = argv is None  # called as the program (the console script), not from Python
     argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -75,6 +77,11 @@ def main(argv: list[str] | None = None) -> int:
         _prepare_runtime(args)
         rc = int(args.func(args) or 0)
         sys.stdout.flush()
+        if entry:
+            # The process ends with the command: its objects go to the collector's permanent
+            # generation, so that the collections at exit do not walk every object JAX and
+            # matplotlib made once more (the outputs are written and closed by now).
+            gc.freeze()
         return rc
     except _options.CliError as e:
         return error(str(e))
