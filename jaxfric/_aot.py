@@ -183,9 +183,12 @@ def plain_name(*parts) -> str | None:
 
 
 def function_name(fn) -> str | None:
-    """`module.qualname` of a plain function defined at module level (no closure, not a bound
-    method, a partial or a lambda: its name says all of it), else None."""
+    """`module.qualname` of a plain function defined at module level of a jaxfric module (no
+    closure, not a bound method, a partial or a lambda: its name and the package's source,
+    which the keys cover, say all of it), else None."""
     if type(fn) is not types.FunctionType or fn.__closure__ or "<" in fn.__qualname__:
+        return None
+    if not str(fn.__module__).startswith(f"{__package__}."):
         return None
     return f"{fn.__module__}.{fn.__qualname__}"
 

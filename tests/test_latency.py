@@ -198,7 +198,18 @@ def test_plain_name_says_the_whole_value():
         assert _aot.plain_name("k", other) is None
     assert _aot.function_name(chunk_size) == "jaxfric._averaging._common.chunk_size"
     k = 2
-    for fn in (lambda x: x, lambda x: x * k, np.sum, jnp.sin, jf.BeltOscillator.paper_example):
+
+    # a module-level function of another module: its source is not in the keys
+    namespace = {"__name__": "other"}
+    exec("def outside(x):\n    return x", namespace)
+    for fn in (
+        lambda x: x,
+        lambda x: x * k,
+        np.sum,
+        jnp.sin,
+        jf.BeltOscillator.paper_example,
+        namespace["outside"],
+    ):
         assert _aot.function_name(fn) is None
 
 
