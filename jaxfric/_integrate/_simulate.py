@@ -266,8 +266,8 @@ class Solution(ResultModule):
 
 
 # steps per iteration of the exact switch's loop: one full iteration (events, truncation,
-# saves), then up to 7 ordinary steps (`ExactSwitch.advance`)
-_EXACT_SUBSTEPS = 8
+# saves), then up to 5 ordinary steps (`ExactSwitch.advance`)
+_EXACT_SUBSTEPS = 6
 
 
 class _Config(NamedTuple):
@@ -553,7 +553,7 @@ def simulate(
       batches are processed chunk by chunk (memory bounded by one chunk), each chunk sharded
       over the devices.
     - `max_steps`: cap on loop iterations per chunk (default: about twice the number of steps,
-      plus room for events; an iteration of the exact switch takes up to 8 steps); lanes that
+      plus room for events; an iteration of the exact switch takes up to 6 steps); lanes that
       do not reach `t1` get `RESULTS.max_steps_reached`.
     - `kind`: loop kind of `equinox.internal.while_loop`: `"checkpointed"` (reverse mode,
       `jax.grad`/`jax.jacrev`), `"lax"` (forward mode, `jax.jvp`/`jax.jacfwd`) or `"bounded"`
