@@ -422,17 +422,22 @@ _WARMED: set = set()  # labeller signatures compiled (or being compiled) in this
 
 
 def _spare_core() -> bool:
-    """Whether a second core looks free (the 1-minute load average below the core count
-    minus one): without one, the two compilations and the search only contend."""
+    """Whether a second core looks free: fewer runnable tasks than cores, this one included
+    (the kernel's instantaneous count; the 1-minute load average also counts processes that
+    have just ended). Without one, the two compilations and the search only contend."""
     try:
         n = len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not on Linux
         n = os.cpu_count() or 1
     try:
-        load = os.getloadavg()[0]
-    except (AttributeError, OSError):  # pragma: no cover
-        return False
-    return n >= 2 and load < n - 1
+        with open("/proc/loadavg") as f:
+            running = int(f.read().split()[3].split("/")[0])
+    except (OSError, ValueError, IndexError):  # pragma: no cover - not on Linux
+        try:
+            return n >= 2 and os.getloadavg()[0] < n - 1
+        except (AttributeError, OSError):
+            return False
+    return n >= 2 and running < n
 
 
 def _warm_labeller(fn, sharding, posc, csize, dtype):
