@@ -76,6 +76,12 @@ def _crossed(g0, g1, h):
     return ((g1 < 0) | ((g1 == 0) & (g0 > 0))) & (h > 0)
 
 
+def _exits(D, V0, mu0, xi, h):
+    """Whether a stick phase at `xi` reaches the stick-exit state `mu(0) - 2 D V0` within a
+    step of length `h` (`V0 > 0`)."""
+    return mu0 - 2.0 * D * V0 - xi <= V0 * h
+
+
 def _sec_crossed(mode, v0, v1, h):
     """A downward crossing of `xi' = 0` in forward slip (then `xi'' = xi_S - xi <= 0` there)."""
     return (mode == SLIP_FORWARD) & (v0 > 0) & (v1 <= 0) & (h > 0)
@@ -123,7 +129,7 @@ def _exact_propose(
     converged = (h > 0) & ((jnp.abs(resid) <= tol) | (st.n_iter >= max_iter))
     delta, _, _ = _event_delta(target, v1, a1)
     sticks = jnp.abs(xi1 + sg(v1) * delta + 2.0 * D * V0) <= mu0
-    exits = mu0 - 2.0 * D * V0 - st.xi <= V0 * h_nom  # (V0 > 0)
+    exits = _exits(D, V0, mu0, st.xi, h_nom)
     located = jnp.where(sticks, _C_TO_STICK, _C_REVERSE)
     if stop_at_section:
         located = jnp.where(on_sec, _C_SECTION, located)
@@ -396,7 +402,7 @@ def _exact_advance(
                 slip = slip & ~_graze_bound(sg(g0), sg(g1), sg(-s * h * a), sg(-s * h * a1))
             if stop_at_section:
                 slip = slip & ~_sec_crossed(st.mode, v, v1, h)
-            stuck = stick_lane & go & ~(mu0 - 2.0 * D * V0 - xi <= V0 * h)
+            stuck = stick_lane & go & ~_exits(D, V0, mu0, xi, h)
             return jnp.where(slip, 1, jnp.where(stuck, 2, 0)).astype(jnp.int8)
 
         # (a conditional's result is written out once: fused, XLA would recompute the test
