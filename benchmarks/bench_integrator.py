@@ -10,8 +10,10 @@ count; event sub-steps of the exact switch are extra work it has to absorb).
 1. Target (issue 12): N = 65536 and 262144, t1 = 5, dt = 0.01, final state only, float64 and
    float32: `jf.simulate(switch="exact")` against the CEILING, the fastest of four plain
    structure-of-arrays `lax.scan` RK4 integrators of the smoothed model written here (sign as
-   `tanh(w/eps)` or as the cubic C^1 sign of jaxfric's smoothed switch; one call on all N, or balanced
-   chunks of <= 65536 lanes). All methods run on the same states, interleaved, best of repeats.
+   `tanh(w/eps)` or as the cubic C^1 sign of jaxfric's smoothed switch; one call on all N,
+   balanced chunks of <= 65536 lanes one after the other, or chunks of <= 32768 lanes at once on
+   one host thread per core, as `jf.simulate` runs them). All methods run on the same states,
+   interleaved, best of repeats.
 2. Scan: N = 1e2 ... 1e5 in process (exact, smooth, both plain-scan signs), N = 1e6 in one
    subprocess per point whose peak memory is its own VmHWM (/proc/self/status).
 3. Accuracy and peers (t1 = 30, several stick phases per trajectory, float64). Error = max over
@@ -73,7 +75,15 @@ CHUNK = 65536
 SEED = 0
 DTYPES = {"float64": jnp.float64, "float32": jnp.float32}
 DISTS = ("jax", "jaxlib", "diffrax", "equinox", "optimistix", "numpy", "scipy")
-PLAIN_VARIANTS = ("tanh chunked", "tanh unchunked", "cubic chunked", "cubic unchunked")
+PLAIN_VARIANTS = (
+    "tanh chunked",
+    "tanh unchunked",
+    "tanh threaded",
+    "cubic chunked",
+    "cubic unchunked",
+    "cubic threaded",
+)
+THREAD_CHUNK = 32768  # lanes per chunk of the threaded plain scans (jaxfric's rule)
 
 
 # ====================================================================== inputs
@@ -121,11 +131,29 @@ def simulate_fn(osc, y0, t1, switch, *, solver="rk4", dt=DT, chunk_size=None, de
 
 
 # ====================================================================== plain scans (ceiling)
+_POOLS: list = []
+
+
+def host_threads():
+    """The threads of the threaded plain scans: one per core, as jaxfric's chunk threads."""
+    return max(1, min(8, len(os.sched_getaffinity(0))))
+
+
+def _pool():
+    from concurrent.futures import ThreadPoolExecutor
+
+    if not _POOLS:
+        _POOLS.append(ThreadPoolExecutor(host_threads(), thread_name_prefix="plain-scan"))
+    return _POOLS[0]
+
+
 def make_plain_scan(osc, dtype, t1, variant, dt=DT, eps=EPS_SMOOTH):
     """A plain structure-of-arrays `lax.scan` RK4 of the smoothed model, nothing else (no
     clocks, modes, statistics or checks). `variant` = "<sign> <chunking>": sign `tanh` is
     tanh(w/eps), `cubic` the C^1 cubic of jaxfric's smoothed switch (sign(w) outside |w| < eps);
-    `chunked` runs balanced chunks of <= 65536 lanes, `unchunked` one call on all lanes."""
+    `chunked` runs balanced chunks of <= 65536 lanes, `unchunked` one call on all lanes,
+    `threaded` chunks of <= 32768 lanes (at least one per core) at once, one per host thread,
+    as `jf.simulate` does on a CPU."""
     sign, chunking = variant.split()
     law = osc.law
     D, V0 = (jnp.asarray(float(x), dtype) for x in (osc.D, osc.V0))
@@ -168,15 +196,25 @@ def make_plain_scan(osc, dtype, t1, variant, dt=DT, eps=EPS_SMOOTH):
         if chunking == "unchunked":
             x, v = run_lanes(y0[:, 0], y0[:, 1])
             return jax.block_until_ready(jnp.stack([x, v], -1))
-        chunk = chunk_for(n)
-        outs = []
-        for s in range(0, n, chunk):
+        if chunking == "threaded":
+            w = host_threads()
+            chunk = min(THREAD_CHUNK, 1 << max(-(-n // w) - 1, 0).bit_length())
+        else:
+            chunk = chunk_for(n)
+
+        def one(s):
             part = y0[s : s + chunk]
             m = part.shape[0]
             if m < chunk:
                 part = jnp.concatenate([part, jnp.broadcast_to(part[:1], (chunk - m, 2))])
             x, v = run_lanes(part[:, 0], part[:, 1])
-            outs.append(jnp.stack([x[:m], v[:m]], -1))
+            return jnp.stack([x[:m], v[:m]], -1)
+
+        starts = range(0, n, chunk)
+        if chunking == "threaded" and len(starts) > 1:
+            outs = list(_pool().map(lambda s: jax.block_until_ready(one(s)), starts))
+        else:
+            outs = [one(s) for s in starts]
         return jax.block_until_ready(jnp.concatenate(outs) if len(outs) > 1 else outs[0])
 
     return run_on
@@ -535,7 +573,7 @@ def throughput_point(osc, n, t1, dname, methods, repeat):
 
 def plain_variants_for(n):
     # below one chunk the chunked and unchunked scans are the same call
-    return [v for v in PLAIN_VARIANTS if n > CHUNK or v.endswith(" chunked")]
+    return [v for v in PLAIN_VARIANTS if n > CHUNK or not v.endswith(" unchunked")]
 
 
 def ceiling_of(rows, n, dname):

@@ -17,7 +17,7 @@ import numpy as np
 from jax.sharding import Mesh, PartitionSpec as P
 from jaxtyping import Array, ArrayLike
 
-from .. import _aot
+from .. import _aot, _threads
 from .._checks import is_concrete
 from .._deprecated import warn_deprecated
 from .._enum import EnumerationItem, report_failures, RESULTS as _RESULTS
@@ -380,6 +380,14 @@ def _solve_lanes(osc, xi0, v0, t0, t1, dt, ts, eps, config: _Config):
 
 # trajectories (or basin states) per chunk, unless a caller says otherwise
 DEFAULT_CHUNK_SIZE = 65536
+# trajectories per chunk when chunks run at once on host threads (two such chunks in flight
+# fit the cache better than two of the default size)
+_THREAD_CHUNK_SIZE = 32768
+
+
+def _pow2_at_least(n: int) -> int:
+    """The smallest power of two >= n, at least 8."""
+    return max(8, 1 << max(int(n) - 1, 0).bit_length())
 
 
 def resolve_devices(devices, caller: str) -> tuple:
@@ -551,7 +559,9 @@ def simulate(
     - `saveat`: a [`jaxfric.SaveAt`][]; default: only the final state.
     - `chunk_size`: trajectories per chunk (default 65536, as in [`jaxfric.basins`][]); larger
       batches are processed chunk by chunk (memory bounded by one chunk), each chunk sharded
-      over the devices.
+      over the devices. On one CPU device, an eager call runs its chunks at once, one per core
+      (`JAXFRIC_THREADS` threads if set); by default it then splits the batch into at least one
+      chunk per core, of at most 32768 trajectories. Results do not depend on the chunking.
     - `max_steps`: cap on loop iterations per chunk (default: about twice the number of steps,
       plus room for events; an iteration of the exact switch takes up to 6 steps); lanes that
       do not reach `t1` get `RESULTS.max_steps_reached`.
@@ -662,10 +672,14 @@ def simulate(
         max_event_iterations=int(max_event_iterations),
         substeps=_EXACT_SUBSTEPS if switch == "exact" else 1,
     )
+    # eager calls on one CPU device run their chunks at once, one per host thread (`_threads`)
+    n_thr = 1 if _any_tracer(osc, y0, eps, t0, t1, dt, saveat) else _threads.workers(devices)
     chunk = DEFAULT_CHUNK_SIZE if chunk_size is None else int(chunk_size)
+    if chunk_size is None and n_thr > 1:
+        chunk = min(_THREAD_CHUNK_SIZE, _pow2_at_least(-(-n // n_thr)))
     # a batch smaller than a chunk is padded to a power of two (>= 8 lanes), so that calls
     # with nearby batch sizes share one compilation
-    chunk = min(chunk, max(8, 1 << max(n - 1, 0).bit_length()))
+    chunk = min(chunk, _pow2_at_least(n))
     chunk = -(-chunk // n_dev) * n_dev  # multiple of the device count
     t0a = jnp.asarray(t0f, dtype)
     t1a = jnp.asarray(t1f, dtype)
@@ -680,15 +694,15 @@ def simulate(
     kernel = None
     if n_dev == 1 and type(tab) is ButcherTableau:
         kernel = _aot.plain_name("integrate.simulate", repr(config))
-    outs = []
-    for start in range(0, n, chunk):
+
+    def run_chunk(start, after=None):
         m = min(chunk, n - start)
         xi0, v0 = _chunk_states(flat, start, m, chunk)
-        if outs:
+        if after is not None:
             # one chunk at a time: the next chunk's states wait for the previous chunk's
             # result (the runtime would otherwise run the chunks' loops concurrently, whose
             # working sets then compete for the cache: much slower than one after the other)
-            _, (xi0, v0) = lax.optimization_barrier((outs[-1]["xi1"], (xi0, v0)))
+            _, (xi0, v0) = lax.optimization_barrier((after, (xi0, v0)))
         o_osc = posc
         if per_lane:
             o_osc = jax.tree.map(
@@ -696,21 +710,26 @@ def simulate(
                 posc,
                 is_leaf=_is_curve,
             )
-        outs.append(
-            _aot.call(
-                kernel,
-                lambda *a: _solve_lanes(*a, config),
-                lambda *a: _solve_chunk(*a, config, devices),
-                o_osc,
-                xi0,
-                v0,
-                t0a,
-                t1a,
-                dta,
-                ts,
-                epsa,
-            )
+        return _aot.call(
+            kernel,
+            lambda *a: _solve_lanes(*a, config),
+            lambda *a: _solve_chunk(*a, config, devices),
+            o_osc,
+            xi0,
+            v0,
+            t0a,
+            t1a,
+            dta,
+            ts,
+            epsa,
         )
+
+    if n_thr > 1:
+        outs = _threads.map_chunks(run_chunk, range(0, n, chunk), n_thr)
+    else:
+        outs = []
+        for start in range(0, n, chunk):
+            outs.append(run_chunk(start, outs[-1]["xi1"] if outs else None))
     out = _assemble(tuple(outs), n - (len(outs) - 1) * chunk, save_ts, tuple(batch_shape))
     sol = Solution(
         ts=ts,
