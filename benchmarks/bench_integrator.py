@@ -11,8 +11,8 @@ count; event sub-steps of the exact switch are extra work it has to absorb).
    float32: `jf.simulate(switch="exact")` against the CEILING, the fastest of four plain
    structure-of-arrays `lax.scan` RK4 integrators of the smoothed model written here (sign as
    `tanh(w/eps)` or as the cubic C^1 sign of jaxfric's smoothed switch; one call on all N,
-   balanced chunks of <= 65536 lanes one after the other, or chunks of <= 32768 lanes at once on
-   one host thread per core, as `jf.simulate` runs them). All methods run on the same states,
+   balanced chunks of <= 65536 lanes one after the other, or chunks of <= 16384 (as
+   `jf.simulate` runs them) or <= 32768 lanes at once on one host thread per core). All methods run on the same states,
    interleaved, best of repeats.
 2. Scan: N = 1e2 ... 1e5 in process (exact, smooth, both plain-scan signs), N = 1e6 in one
    subprocess per point whose peak memory is its own VmHWM (/proc/self/status).
@@ -79,11 +79,14 @@ PLAIN_VARIANTS = (
     "tanh chunked",
     "tanh unchunked",
     "tanh threaded",
+    "tanh threaded32k",
     "cubic chunked",
     "cubic unchunked",
     "cubic threaded",
+    "cubic threaded32k",
 )
-THREAD_CHUNK = 32768  # lanes per chunk of the threaded plain scans (jaxfric's rule)
+# lanes per chunk of the threaded plain scans: jaxfric's rule, and a larger chunk
+THREAD_CHUNK = {"threaded": 16384, "threaded32k": 32768}
 
 
 # ====================================================================== inputs
@@ -152,8 +155,8 @@ def make_plain_scan(osc, dtype, t1, variant, dt=DT, eps=EPS_SMOOTH):
     clocks, modes, statistics or checks). `variant` = "<sign> <chunking>": sign `tanh` is
     tanh(w/eps), `cubic` the C^1 cubic of jaxfric's smoothed switch (sign(w) outside |w| < eps);
     `chunked` runs balanced chunks of <= 65536 lanes, `unchunked` one call on all lanes,
-    `threaded` chunks of <= 32768 lanes (at least one per core) at once, one per host thread,
-    as `jf.simulate` does on a CPU."""
+    `threaded` chunks of <= 16384 lanes (at least one per core) at once, one per host thread,
+    as `jf.simulate` does on a CPU, and `threaded32k` the same with <= 32768 lanes."""
     sign, chunking = variant.split()
     law = osc.law
     D, V0 = (jnp.asarray(float(x), dtype) for x in (osc.D, osc.V0))
@@ -196,9 +199,9 @@ def make_plain_scan(osc, dtype, t1, variant, dt=DT, eps=EPS_SMOOTH):
         if chunking == "unchunked":
             x, v = run_lanes(y0[:, 0], y0[:, 1])
             return jax.block_until_ready(jnp.stack([x, v], -1))
-        if chunking == "threaded":
+        if chunking in THREAD_CHUNK:
             w = host_threads()
-            chunk = min(THREAD_CHUNK, 1 << max(-(-n // w) - 1, 0).bit_length())
+            chunk = min(THREAD_CHUNK[chunking], 1 << max(-(-n // w) - 1, 0).bit_length())
         else:
             chunk = chunk_for(n)
 
@@ -211,7 +214,7 @@ def make_plain_scan(osc, dtype, t1, variant, dt=DT, eps=EPS_SMOOTH):
             return jnp.stack([x[:m], v[:m]], -1)
 
         starts = range(0, n, chunk)
-        if chunking == "threaded" and len(starts) > 1:
+        if chunking in THREAD_CHUNK and len(starts) > 1:
             outs = list(_pool().map(lambda s: jax.block_until_ready(one(s)), starts))
         else:
             outs = [one(s) for s in starts]

@@ -39,7 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
-from .. import _aot
+from .. import _aot, _threads
 from .._deprecated import renamed_kwargs, warn_deprecated
 from .._integrate import _plain_osc, DEFAULT_CHUNK_SIZE, resolve_devices
 from .._oscillator import require_single
@@ -419,6 +419,7 @@ def _labeller(method, lanes, devices):
 
 
 _WARMED: set = set()  # labeller signatures compiled (or being compiled) in this process
+_PIECE_MIN = 8192  # states per thread below which a chunk is labelled in one piece
 
 
 def _spare_core() -> bool:
@@ -592,9 +593,14 @@ def basins(
     devices = list(resolve_devices(devices, "basins"))
     nd = len(devices)
     chunk_size = int(min(int(chunk_size), spec.n))
-    # padded chunk length: a power of two (>= 512) times the device count, so that calls with
+    # on one CPU device a chunk of many states is labelled in pieces at once, one per host
+    # thread (`_threads`); chunks (and their checkpoint files) stay as they are
+    n_thr = _threads.workers(devices)
+    n_pieces = n_thr if chunk_size >= _PIECE_MIN * n_thr else 1
+    piece = -(-chunk_size // n_pieces)
+    # padded piece length: a power of two (>= 512) times the device count, so that calls with
     # different numbers of states share one compiled labeller
-    per_dev = -(-chunk_size // nd)
+    per_dev = -(-piece // nd)
     csize = nd * max(512, 1 << (per_dev - 1).bit_length())
     n_chunks = -(-spec.n // chunk_size)
     if lanes is None:
@@ -653,6 +659,22 @@ def basins(
     computed, loaded, iters = [], [], 0
     xs = osc_constants(osc)["xs"]
     t_label = 0.0
+
+    def label_piece(ab):
+        a, b = ab
+        pad = np.empty((csize, 2))
+        pad[:, 0], pad[:, 1] = xs, 0.0  # padding: the steady state, labelled at once
+        pad[: b - a] = spec.states(a, b)
+        # (a transfer: `jnp.asarray` of a numpy array compiles a kernel per shape)
+        xi = jax.device_put(np.asarray(pad[:, 0], dtype))
+        v = jax.device_put(np.asarray(pad[:, 1], dtype))
+        if sharding is not None:
+            xi = jax.device_put(xi, sharding)
+            v = jax.device_put(v, sharding)
+        aot = _AOT_OF.get(id(fn))
+        lab, it = fn(posc, tb, xi, v) if aot is None else _aot.call(*aot, fn, posc, tb, xi, v)
+        return np.asarray(lab)[: b - a], int(np.max(np.asarray(it)))
+
     for i in mine:
         a, b = i * chunk_size, min((i + 1) * chunk_size, spec.n)
         got = _load_chunk(folder, i, b - a) if folder is not None else None
@@ -662,20 +684,10 @@ def basins(
             bar.update()
             continue
         t0 = time.perf_counter()
-        s = spec.states(a, b)
-        pad = np.empty((csize, 2))
-        pad[:, 0], pad[:, 1] = xs, 0.0  # padding: the steady state, labelled at once
-        pad[: b - a] = s
-        # (a transfer: `jnp.asarray` of a numpy array compiles a kernel per shape)
-        xi = jax.device_put(np.asarray(pad[:, 0], dtype))
-        v = jax.device_put(np.asarray(pad[:, 1], dtype))
-        if sharding is not None:
-            xi = jax.device_put(xi, sharding)
-            v = jax.device_put(v, sharding)
-        aot = _AOT_OF.get(id(fn))
-        lab, it = fn(posc, tb, xi, v) if aot is None else _aot.call(*aot, fn, posc, tb, xi, v)
-        lab = np.asarray(lab)[: b - a]
-        iters += int(np.max(np.asarray(it)))
+        pieces = [(p, min(p + piece, b)) for p in range(a, b, piece)]
+        done = _threads.map_chunks(label_piece, pieces, n_thr)
+        lab = np.concatenate([d[0] for d in done])
+        iters += max(d[1] for d in done)
         labels[a:b] = lab
         t_label += time.perf_counter() - t0
         if folder is not None:

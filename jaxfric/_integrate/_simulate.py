@@ -380,9 +380,9 @@ def _solve_lanes(osc, xi0, v0, t0, t1, dt, ts, eps, config: _Config):
 
 # trajectories (or basin states) per chunk, unless a caller says otherwise
 DEFAULT_CHUNK_SIZE = 65536
-# trajectories per chunk when chunks run at once on host threads (two such chunks in flight
-# fit the cache better than two of the default size)
-_THREAD_CHUNK_SIZE = 32768
+# trajectories per chunk when chunks run at once on host threads (chunks in flight on every
+# core fit the cache better at this size than at the default)
+_THREAD_CHUNK_SIZE = 16384
 
 
 def _pow2_at_least(n: int) -> int:
@@ -561,7 +561,7 @@ def simulate(
       batches are processed chunk by chunk (memory bounded by one chunk), each chunk sharded
       over the devices. On one CPU device, an eager call runs its chunks at once, one per core
       (`JAXFRIC_THREADS` threads if set); by default it then splits the batch into at least one
-      chunk per core, of at most 32768 trajectories. Results do not depend on the chunking.
+      chunk per core, of at most 16384 trajectories. Results do not depend on the chunking.
     - `max_steps`: cap on loop iterations per chunk (default: about twice the number of steps,
       plus room for events; an iteration of the exact switch takes up to 6 steps); lanes that
       do not reach `t1` get `RESULTS.max_steps_reached`.
