@@ -219,3 +219,18 @@ def test_bad_inputs(paper04):
     no_scales = jf.BeltOscillator(D=0.04, V0=0.5, law=jf.ExponentialDecay(0.25, 0.15, 3.6))
     with pytest.raises(ValueError, match="physical"):
         jf.basins(no_scales, g, coordinates="physical")
+
+
+def test_pieces_on_threads_identical(paper04, monkeypatch):
+    """A chunk labelled in pieces at once on host threads gives the labels of one piece."""
+    from jaxfric._basins import _runner
+
+    osc, att = paper04
+    g = jf.basin_grid(osc, (23, 19))
+    monkeypatch.setenv("JAXFRIC_THREADS", "1")
+    whole = jf.basins(osc, g, attractors=att)
+    monkeypatch.setattr(_runner, "_PIECE_MIN", 16)
+    for threads in ("2", "3"):
+        monkeypatch.setenv("JAXFRIC_THREADS", threads)
+        got = jf.basins(osc, g, attractors=att, chunk_size=200)
+        assert np.array_equal(got.labels, whole.labels)

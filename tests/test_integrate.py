@@ -572,3 +572,48 @@ def test_gradient_starting_exactly_at_the_stick_exit_state():
     rev = jax.grad(lambda d: xi_end(d, "checkpointed"))(D)
     assert float(fwd) == pytest.approx(float(central), rel=1e-5)
     assert float(rev) == pytest.approx(float(central), rel=1e-5)
+
+
+def test_chunks_on_threads_equal_one_chunk(monkeypatch):
+    """Chunks run at once on host threads (2 or 3 threads, an uneven last chunk) give every
+    array of one chunk, bit for bit, and the thread path is taken."""
+    import jaxfric._integrate._simulate as S
+    from jaxfric import _threads
+
+    osc = paper_osc(0.03)
+    rng = np.random.default_rng(1)
+    y0 = jnp.asarray(np.stack([rng.uniform(-1, 1.5, 45), rng.uniform(-1, 1.5, 45)], -1))
+    ts = jf.SaveAt(ts=jnp.linspace(0.0, 8.0, 5))
+    monkeypatch.setenv("JAXFRIC_THREADS", "1")
+    one = jf.simulate(osc, y0, 8.0, saveat=ts, chunk_size=64)
+    calls = []
+    real = _threads.map_chunks
+    monkeypatch.setattr(
+        _threads, "map_chunks", lambda fn, items, n: calls.append(n) or real(fn, items, n)
+    )
+    for threads, cap in (("2", 16), ("3", 8)):
+        monkeypatch.setenv("JAXFRIC_THREADS", threads)
+        monkeypatch.setattr(S, "_THREAD_CHUNK_SIZE", cap)
+        got = jf.simulate(osc, y0, 8.0, saveat=ts)
+        for a, b in zip(jax.tree.leaves(one), jax.tree.leaves(got)):
+            assert np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True)
+    assert calls == [2, 3]
+
+
+def test_thread_count_setting(monkeypatch):
+    from jaxfric import _threads
+
+    for bad in ("0", "two", "-1"):
+        monkeypatch.setenv("JAXFRIC_THREADS", bad)
+        with pytest.raises(ValueError, match="JAXFRIC_THREADS"):
+            _threads.workers(jax.local_devices()[:1])
+    monkeypatch.setenv("JAXFRIC_THREADS", "3")
+    assert _threads.workers(jax.local_devices()[:1]) == 3
+    # in order, errors raised, and a call from a pool thread runs its items in that thread
+    assert _threads.map_chunks(lambda x: x * x, range(7), 3) == [x * x for x in range(7)]
+    with pytest.raises(ZeroDivisionError):
+        _threads.map_chunks(lambda x: 1 // (x - 2), range(5), 2)
+    nested = _threads.map_chunks(
+        lambda x: _threads.map_chunks(lambda y: x + y, [1, 2], 2), [0, 10], 2
+    )
+    assert nested == [[1, 2], [11, 12]]
