@@ -611,3 +611,36 @@ def test_cli_analyze_errors(argv, match, capsys):
     assert main(["analyze", *argv]) == 2
     err = capsys.readouterr().err
     assert "error" in err and match in err, err
+
+
+@pytest.mark.slow
+def test_newton_in_one_or_two_passes_identical(paper, monkeypatch):
+    """Newton on the brackets in one pass with the full step budget, or in a short pass and
+    then one over the rest (`_maps._ONE_PASS_POINTS`), gives the same amplitudes and slopes
+    bit for bit."""
+    from jaxfric._averaging import _maps
+
+    values = jnp.linspace(0.036, 0.06, 300)
+    budgets = []
+    real = _maps.map_points
+
+    def spy(fn, *args, **kwargs):
+        if fn is _maps._polish_point:
+            budgets.append(args[2][-1])
+        return real(fn, *args, **kwargs)
+
+    monkeypatch.setattr(_maps, "map_points", spy)
+
+    def diagram():
+        budgets.clear()
+        bd = jf.averaged_bifurcation_diagram(paper, "D", values)
+        return [np.asarray(x) for x in (bd.amplitudes, bd.stable)], sorted(set(budgets))
+
+    monkeypatch.setattr(_maps, "_ONE_PASS_POINTS", 0)
+    two, passes_two = diagram()
+    monkeypatch.setattr(_maps, "_ONE_PASS_POINTS", 10**9)
+    one, passes_one = diagram()
+    assert passes_two == [4, 64] and passes_one == [64]
+    for a, b in zip(one, two):
+        np.testing.assert_array_equal(a, b)
+    assert np.isfinite(one[0]).sum() >= 100

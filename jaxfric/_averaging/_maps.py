@@ -156,6 +156,9 @@ def _on_grid(osc, updates, grid_shape, lo_rel, hi_rel, method, n_nodes, n_terms,
     return unflatten(out, shape)
 
 
+_ONE_PASS_POINTS = 1024  # up to this many points, Newton runs in one pass
+
+
 def _on_points_split(flat, bounds, statics, cost):
     """`map_points(_map_point, ...)` in passes with the same results. The brackets depend
     only on signs of g (see `_brackets`), so their chunks can be large; they come from the
@@ -208,8 +211,9 @@ def _on_points_split(flat, bounds, statics, cost):
     roots = np.full(a.shape, np.nan, a.dtype)
     slopes = np.full(a.shape, np.nan, a.dtype)
     todo = np.nonzero(found.any(axis=1))[0]
-    # a few chunks go at once with the full budget (one kernel less to compile)
-    for max_steps in (4, 64) if todo.size > 8 * size else (64,):
+    # a few chunks, or a diagram's few hundred points, go at once with the full budget (one
+    # kernel less to compile; the lanes' values do not depend on the pass they are solved in)
+    for max_steps in (4, 64) if todo.size > max(8 * size, _ONE_PASS_POINTS) else (64,):
         if todo.size == 0:
             break
         sub = jax.tree.map(lambda x: np.asarray(x)[todo], flat)
