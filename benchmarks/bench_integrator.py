@@ -593,7 +593,8 @@ def target_section(osc, cfg):
     rows = []
     for n in cfg["target_Ns"]:
         for dname in DTYPES:
-            methods = ["exact"] + (["exact unchunked"] if n > CHUNK else [])
+            # (one chunk: the whole batch in one call, without the chunk threads)
+            methods = ["exact", "exact unchunked"]
             methods += [f"plain {v}" for v in plain_variants_for(n)]
             rows += throughput_point(osc, n, cfg["target_t1"], dname, methods, cfg["repeat"])
     ratios = {}

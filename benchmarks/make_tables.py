@@ -92,6 +92,13 @@ def rv(rat):
 
 
 # ====================================================================== integrator
+_TARGET_VARIANTS = tuple(
+    f"{sign} {c}"
+    for sign in ("tanh", "cubic")
+    for c in ("chunked", "unchunked", "threaded", "threaded32k")
+)
+
+
 def integrator_block(r, name):
     L = run_header(r, name)
     t = r["target"]
@@ -114,7 +121,7 @@ def integrator_block(r, name):
             cells.append(
                 mrate(rs["exact unchunked"]["traj_steps_per_s"]) if "exact unchunked" in rs else "-"
             )
-            for var in ("tanh chunked", "tanh unchunked", "cubic chunked", "cubic unchunked"):
+            for var in _TARGET_VARIANTS:
                 cells.append(mrate(plain[var]["traj_steps_per_s"]) if var in plain else "-")
             cells += [best["method"][len("plain ") :], f"**{g(rv(rat), 2)}**"]
             rows.append(cells)
@@ -124,10 +131,7 @@ def integrator_block(r, name):
             "dtype",
             "exact",
             "exact, one chunk",
-            "plain tanh chunked",
-            "plain tanh one call",
-            "plain cubic chunked",
-            "plain cubic one call",
+            *(f"plain {v.replace('unchunked', 'one call')}" for v in _TARGET_VARIANTS),
             "ceiling",
             "exact / ceiling",
         ],
