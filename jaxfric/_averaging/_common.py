@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _aot
+from .. import _aot, _threads
 from .._checks import is_concrete
 from .._friction import _float_array, Cubic, ExponentialDecay, RationalDecay, Tabulated
 from .._oscillator import (
@@ -162,12 +162,18 @@ def map_points(fn, batched, shared=None, statics=(), *, cost=1, size=None):
             lambda x: xp.concatenate([x, xp.broadcast_to(x[-1:], (pad, *x.shape[1:]))]),
             batched,
         )
-    outs = [
-        _run_chunk(
-            fn, statics, shared, jax.tree.map(lambda x: x[i * size : (i + 1) * size], batched)
-        )
-        for i in range(n_chunks)
-    ]
+
+    def run(i):
+        part = jax.tree.map(lambda x: x[i * size : (i + 1) * size], batched)
+        return _run_chunk(fn, statics, shared, part)
+
+    if concrete and n_chunks > 1 and all(is_concrete(x) for x in jax.tree.leaves(shared)):
+        # the chunks at once, one per host thread on a CPU (`_threads`; each thread waits for
+        # its chunk, so at most one chunk per thread is in flight)
+        n_thr = _threads.workers(jax.devices()[:1])
+        outs = _threads.map_chunks(lambda i: jax.block_until_ready(run(i)), range(n_chunks), n_thr)
+    else:
+        outs = [run(i) for i in range(n_chunks)]
     if concrete and (n_chunks > 1 or pad):
         # joined and cut on the host, then one transfer per leaf (`jnp.asarray` of a numpy
         # array, or a slice of a JAX array, compiles one kernel per new shape)

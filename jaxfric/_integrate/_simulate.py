@@ -725,7 +725,10 @@ def simulate(
         )
 
     if n_thr > 1:
-        outs = _threads.map_chunks(run_chunk, range(0, n, chunk), n_thr)
+        # (each thread waits for its chunk: at most one chunk in flight per thread)
+        outs = _threads.map_chunks(
+            lambda s: jax.block_until_ready(run_chunk(s)), range(0, n, chunk), n_thr
+        )
     else:
         outs = []
         for start in range(0, n, chunk):
