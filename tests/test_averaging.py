@@ -644,3 +644,30 @@ def test_newton_in_one_or_two_passes_identical(paper, monkeypatch):
     for a, b in zip(one, two):
         np.testing.assert_array_equal(a, b)
     assert np.isfinite(one[0]).sum() >= 100
+
+
+@pytest.mark.slow
+def test_map_chunks_on_threads_identical(paper, monkeypatch):
+    """The chunks of an averaged map run at once on host threads give the values of one chunk
+    after the other, bit for bit (same chunk size)."""
+    from jaxfric._averaging import _common
+
+    monkeypatch.setattr(_common, "_MAX_CHUNK", 8)
+    calls = []
+    real = _common._threads.map_chunks
+    monkeypatch.setattr(
+        _common._threads, "map_chunks", lambda f, items, n: calls.append(n) or real(f, items, n)
+    )
+
+    def values():
+        sm = jf.stability_map(
+            paper, ("D", jnp.linspace(0.0, 0.1, 7)), ("alpha", jnp.linspace(0.5, 6.0, 5))
+        )
+        return [np.asarray(x) for x in (sm.cycle_amplitude, sm.cycle_stable, sm.extended_damping)]
+
+    monkeypatch.setenv("JAXFRIC_THREADS", "1")
+    one = values()
+    monkeypatch.setenv("JAXFRIC_THREADS", "3")
+    for a, b in zip(one, values()):
+        np.testing.assert_array_equal(a, b)
+    assert 3 in calls
