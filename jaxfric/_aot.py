@@ -126,7 +126,9 @@ def _load_or_compile(name, fn, leaves, treedef, avals):
     if path.exists():
         try:
             payload, in_tree, out_tree = pickle.loads(path.read_bytes())
-            return _FromDisk(se.deserialize_and_load(payload, in_tree, out_tree), path)
+            exe = _FromDisk(se.deserialize_and_load(payload, in_tree, out_tree), path)
+            _touch(path)
+            return exe
         except Exception:  # unreadable or stale: compile it again
             pass
 
@@ -144,9 +146,48 @@ def _load_or_compile(name, fn, leaves, treedef, avals):
         data = pickle.dumps(se.serialize(exe))
         folder.mkdir(parents=True, exist_ok=True, mode=0o700)
         write_atomic(path, data)
+        _prune(folder)
     except Exception:  # not serialisable, or the folder is not writable: just run it
         pass
     return exe
+
+
+_MAX_BYTES = 512 << 20  # entries beyond this total are removed, least recently used first
+_KEEP_BYTES = 384 << 20  # ... down to this total
+
+
+def _touch(path):
+    """Mark an entry as used now (its modification time orders the pruning)."""
+    try:
+        os.utime(path)
+    except OSError:
+        pass
+
+
+def _prune(folder, max_bytes=None, keep_bytes=None):
+    """Remove the least recently used entries while the folder holds more than `max_bytes`,
+    down to `keep_bytes` (entries of older jaxfric sources or JAX versions are never read
+    again). Another process may remove the same files: missing ones are skipped."""
+    max_bytes = _MAX_BYTES if max_bytes is None else max_bytes
+    keep_bytes = _KEEP_BYTES if keep_bytes is None else keep_bytes
+    entries = []
+    for p in folder.glob(f"*{_SUFFIX}"):
+        try:
+            st = p.stat()
+        except OSError:
+            continue
+        entries.append((st.st_mtime, st.st_size, p))
+    total = sum(e[1] for e in entries)
+    if total <= max_bytes:
+        return
+    for _, size, p in sorted(entries, key=lambda e: e[0]):
+        if total <= keep_bytes:
+            break
+        try:
+            p.unlink()
+        except OSError:
+            continue
+        total -= size
 
 
 def _builtin_tree(treedef) -> bool:

@@ -239,3 +239,30 @@ def test_averaging_maps_from_kept_executables_match(tmp_path, monkeypatch, compi
             assert np.asarray(a).dtype == np.asarray(b).dtype
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     assert len(list((tmp_path / "aot").iterdir())) >= 3
+
+
+def test_kept_executables_pruned_least_recently_used(tmp_path):
+    """Above the size bound the oldest entries go first, down to the kept size; a read marks
+    an entry as recent; other files are left alone."""
+    import os
+
+    from jaxfric import _aot
+
+    folder = tmp_path / "aot"
+    folder.mkdir()
+    paths = []
+    for i in range(6):
+        p = folder / f"{i:02d}{_aot._SUFFIX}"
+        p.write_bytes(b"x" * 100)
+        os.utime(p, (1000 + i, 1000 + i))
+        paths.append(p)
+    other = folder / "notes.txt"
+    other.write_bytes(b"y" * 10_000)
+    _aot._prune(folder, max_bytes=600, keep_bytes=400)
+    assert all(p.exists() for p in paths)  # at the bound: nothing removed
+    _aot._touch(paths[0])  # entry 0 was just used
+    (folder / f"06{_aot._SUFFIX}").write_bytes(b"x" * 100)
+    _aot._prune(folder, max_bytes=600, keep_bytes=400)
+    left = sorted(p.name for p in folder.glob(f"*{_aot._SUFFIX}"))
+    assert left == [f"{i:02d}{_aot._SUFFIX}" for i in (0, 4, 5, 6)]
+    assert other.exists()
