@@ -59,14 +59,30 @@ def _pool(n: int) -> ThreadPoolExecutor:
         return _POOL[0][1]
 
 
+def _trace_context():
+    """JAX's settings that change how a function is traced, as this thread sees them (None
+    where this JAX version does not say)."""
+    try:
+        from jax._src import config
+
+        return config.trace_context()
+    except Exception:  # pragma: no cover - another JAX version
+        return None
+
+
 def map_chunks(fn, items, n_workers: int) -> list:
     """`[fn(x) for x in items]`, with up to `n_workers` of them running at once (in order of
-    `items`; the first error is raised). On one of the pool's own threads (a kernel called
-    from a chunk), or with one worker or item, one after the other."""
+    `items`; the first error is raised). One after the other on one of the pool's own threads
+    (a kernel called from a chunk), with one worker or item, or when the calling thread has
+    JAX settings of its own (a `jax.default_device` or `jax.enable_x64` block: they are
+    thread-local, and a pool thread would trace without them)."""
     items = list(items)
     if n_workers <= 1 or len(items) <= 1 or getattr(_LOCAL, "inside", False):
         return [fn(x) for x in items]
     pool = _pool(n_workers)
+    mine = _trace_context()
+    if mine is None or pool.submit(_trace_context).result() != mine:
+        return [fn(x) for x in items]
     futures = [pool.submit(fn, x) for x in items]
     try:
         return [f.result() for f in futures]

@@ -617,3 +617,25 @@ def test_thread_count_setting(monkeypatch):
         lambda x: _threads.map_chunks(lambda y: x + y, [1, 2], 2), [0, 10], 2
     )
     assert nested == [[1, 2], [11, 12]]
+
+
+def test_thread_local_jax_settings_keep_chunks_in_the_caller(monkeypatch):
+    """Inside a thread-local JAX setting (here `jax.default_device`), the chunks run in the
+    calling thread, which sees the setting."""
+    import threading
+
+    from jaxfric import _threads
+
+    monkeypatch.setenv("JAXFRIC_THREADS", "2")
+    seen = []
+
+    def where(x):
+        seen.append(threading.current_thread().name)
+        return x
+
+    assert _threads.map_chunks(where, range(4), 2) == list(range(4))
+    assert any(n.startswith("jaxfric-chunk") for n in seen)
+    seen.clear()
+    with jax.default_device(jax.devices()[0]):
+        assert _threads.map_chunks(where, range(4), 2) == list(range(4))
+    assert seen == [threading.current_thread().name] * 4
