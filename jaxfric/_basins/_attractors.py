@@ -66,8 +66,9 @@ _REC_LANES = MAX_CYCLES  # lanes whose states are recorded
 
 
 # the labellers' switch: the core's exact switch with RK4, stopping at the section and at
-# the first stick (the configuration of `_classify`; the same discrete flow as the labels)
-_SWITCH = ExactSwitch(tab=RK4, stop_at_section=True, stop_at_stick=True)
+# the first stick (the configuration of `_classify`, counters off as there: the section kernel
+# reads none of them; the same discrete flow as the labels)
+_SWITCH = ExactSwitch(tab=RK4, stop_at_section=True, stop_at_stick=True, stats=False)
 
 
 def _section_impl(osc, xi, v, dt, t_cap, stop_section, stop_reverse):
