@@ -574,9 +574,10 @@ def test_gradient_starting_exactly_at_the_stick_exit_state():
     assert float(rev) == pytest.approx(float(central), rel=1e-5)
 
 
-def test_chunks_on_threads_equal_one_chunk(monkeypatch):
+def test_chunks_on_threads_equal_one_after_the_other(monkeypatch):
     """Chunks run at once on host threads (2 or 3 threads, an uneven last chunk) give every
-    array of one chunk, bit for bit, and the thread path is taken."""
+    array of the same chunks run one after the other, bit for bit, and the thread path is
+    taken."""
     import jaxfric._integrate._simulate as S
     from jaxfric import _threads
 
@@ -585,19 +586,33 @@ def test_chunks_on_threads_equal_one_chunk(monkeypatch):
     y0 = jnp.asarray(np.stack([rng.uniform(-1, 1.5, 45), rng.uniform(-1, 1.5, 45)], -1))
     ts = jf.SaveAt(ts=jnp.linspace(0.0, 8.0, 5))
     monkeypatch.setenv("JAXFRIC_THREADS", "1")
-    one = jf.simulate(osc, y0, 8.0, saveat=ts, chunk_size=64)
+    one = jf.simulate(osc, y0, 8.0, saveat=ts, chunk_size=16)
     calls = []
     real = _threads.map_chunks
     monkeypatch.setattr(
         _threads, "map_chunks", lambda fn, items, n: calls.append(n) or real(fn, items, n)
     )
-    for threads, cap in (("2", 16), ("3", 8)):
+    monkeypatch.setattr(S, "_THREAD_CHUNK_SIZE", 16)
+    for threads in ("2", "3"):
         monkeypatch.setenv("JAXFRIC_THREADS", threads)
-        monkeypatch.setattr(S, "_THREAD_CHUNK_SIZE", cap)
         got = jf.simulate(osc, y0, 8.0, saveat=ts)
         for a, b in zip(jax.tree.leaves(one), jax.tree.leaves(got)):
             assert np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True)
     assert calls == [2, 3]
+
+
+@pytest.mark.slow
+def test_chunk_size_does_not_change_results():
+    """Chunks of 8, 16 or 64 lanes (other compiled shapes) give the same arrays bit for bit."""
+    osc = paper_osc(0.03)
+    rng = np.random.default_rng(1)
+    y0 = jnp.asarray(np.stack([rng.uniform(-1, 1.5, 45), rng.uniform(-1, 1.5, 45)], -1))
+    ts = jf.SaveAt(ts=jnp.linspace(0.0, 8.0, 5))
+    ref = jf.simulate(osc, y0, 8.0, saveat=ts, chunk_size=64)
+    for size in (8, 16):
+        got = jf.simulate(osc, y0, 8.0, saveat=ts, chunk_size=size)
+        for a, b in zip(jax.tree.leaves(ref), jax.tree.leaves(got)):
+            assert np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True)
 
 
 def test_thread_count_setting(monkeypatch):
