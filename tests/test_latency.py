@@ -213,6 +213,7 @@ def test_plain_name_says_the_whole_value():
         assert _aot.function_name(fn) is None
 
 
+@pytest.mark.slow
 def test_averaging_maps_from_kept_executables_match(tmp_path, monkeypatch, compiles):
     # the chunk kernels of map_points and the single-oscillator averaging kernel, kept on disk
     # (written, then read back without compiling), give the values of the plain kernels
