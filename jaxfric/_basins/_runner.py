@@ -426,10 +426,7 @@ def _spare_core() -> bool:
     """Whether a second core looks free: fewer runnable tasks than cores, this one included
     (the kernel's instantaneous count; the 1-minute load average also counts processes that
     have just ended). Without one, the two compilations and the search only contend."""
-    try:
-        n = len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not on Linux
-        n = os.cpu_count() or 1
+    n = _threads.host_cores()
     try:
         with open("/proc/loadavg") as f:
             running = int(f.read().split()[3].split("/")[0])

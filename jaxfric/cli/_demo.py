@@ -17,6 +17,7 @@ import numpy as np
 import jaxfric as jf
 import jaxfric.plot as jp
 from jaxfric._basins._codes import label_name
+from jaxfric._threads import host_cores
 
 from . import _options as o
 
@@ -89,11 +90,7 @@ def _print_oscillator(s: dict) -> None:
 
 def _workers() -> int:
     """Threads for the demo's independent analyses: one per core, at most 4."""
-    try:
-        n = len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not on Linux
-        n = os.cpu_count() or 1
-    return max(1, min(4, n))
+    return max(1, min(4, host_cores()))
 
 
 def run(args) -> int:
