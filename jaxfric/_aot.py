@@ -2,8 +2,8 @@
 
 JAX's persistent compilation cache (see `_cache`) keys an executable by the lowered program:
 a new process still traces and lowers every kernel to find its entry, which is most of the
-time of a warm first call. For the few kernels of the first answers (the basin labeller and the
-attractor search's section kernel) jaxfric also keeps the serialised executable under a key
+time of a warm first call. For the few kernels of the first answers (the basin labeller, on
+which the attractor search runs too) jaxfric also keeps the serialised executable under a key
 computed without tracing: the kernel's name, the source of the whole jaxfric package, the JAX
 and jaxlib versions, the JAX settings that change a program, the devices, and the structure
 (pickled, static values included), shapes and dtypes of the arguments. Editing any jaxfric

@@ -138,10 +138,10 @@ def test_memo_reuses_and_is_bounded(monkeypatch):
 
 def test_first_search_needs_few_map_evaluations(monkeypatch):
     """The whole search (A_stick, cycles, multipliers, interval signs, exit fate, traces) is a
-    few vectorised evaluations of one compiled section kernel."""
+    few vectorised evaluations of the labeller's kernel."""
     n = []
-    orig = att_mod._section_jit
-    monkeypatch.setattr(att_mod, "_section_jit", lambda *a: n.append(1) or orig(*a))
+    orig = att_mod._queue
+    monkeypatch.setattr(att_mod, "_queue", lambda *a: n.append(1) or orig(*a))
     att = jf.find_attractors(_belt(), memo=False)
     assert len(att.cycles) == 1
     assert len(n) <= 25

@@ -234,3 +234,7 @@ def test_pieces_on_threads_identical(paper04, monkeypatch):
         monkeypatch.setenv("JAXFRIC_THREADS", threads)
         got = jf.basins(osc, g, attractors=att, chunk_size=200)
         assert np.array_equal(got.labels, whole.labels)
+    # smaller padded pieces (more of them per chunk, each mostly padding)
+    monkeypatch.setattr(_runner, "PIECE", 64)
+    got = jf.basins(osc, g, attractors=att, chunk_size=200)
+    assert np.array_equal(got.labels, whole.labels)

@@ -70,6 +70,20 @@ def test_second_attractor_search_compiles_nothing(compiles):
     assert compiles == []
 
 
+def test_search_and_labelling_share_one_kernel(compiles):
+    # the attractor search runs on the labeller: after one call for an oscillator of a law
+    # type, the search and the labelling of 5000 and of 20000 states for another compile nothing
+    law = jf.ExponentialDecay(0.5, 0.5, 2.0)
+    rng = np.random.default_rng(0)
+    states = np.stack([rng.uniform(-2, 2, 20000), rng.uniform(0, 2, 20000)], -1)
+    jf.basins(jf.BeltOscillator(D=0.05, V0=1.5, law=law), states[:50])
+    compiles.clear()
+    for D, n in ((0.055, 5000), (0.045, 20000)):
+        bm = jf.basins(jf.BeltOscillator(D=D, V0=1.5, law=law), states[:n])
+        assert set(np.unique(bm.labels)) <= {jf.STEADY_SLIDING, jf.STICK_SLIP}
+    assert compiles == []
+
+
 @pytest.mark.slow
 def test_stick_slip_lanes_match_the_unpadded_kernel(compiles):
     # padding to 16 lanes (copies of the last) leaves every lane's result unchanged, and a
@@ -147,8 +161,8 @@ def test_kept_executable_runs_the_kernel_and_is_read_back(tmp_path, monkeypatch,
 
 @pytest.mark.slow
 def test_basins_from_kept_executables_match(tmp_path, monkeypatch):
-    # the labels and the attractors of basins with the section kernel and the labeller kept on
-    # disk (written, then read back) are those of the plain kernels
+    # the labels and the attractors of basins with the labeller (the search's kernel too) kept
+    # on disk (written, then read back) are those of the plain kernel
     from jaxfric import _aot
     from jaxfric._basins import _runner
 
@@ -164,7 +178,7 @@ def test_basins_from_kept_executables_match(tmp_path, monkeypatch):
         bm = jf.basins(osc, states, progress=False)
         np.testing.assert_array_equal(np.asarray(bm.labels), np.asarray(ref.labels))
         np.testing.assert_array_equal(bm.attractors.interval_bounds, ref.attractors.interval_bounds)
-    assert len(list((tmp_path / "aot").iterdir())) == 2
+    assert len(list((tmp_path / "aot").iterdir())) == 1  # one kernel for the search and labels
 
 
 def test_executable_read_from_jax_cache_is_not_kept(tmp_path, monkeypatch):

@@ -13,11 +13,11 @@ passes through $[A_\text{stick}, P(A_\text{stick}))$, whose orbits lie between t
 orbit and the stick-exit orbit; if the stick-exit orbit returns to stick, they all stick. In
 every other case the fast path keeps integrating (no shortcut is taken where none is proven).
 
-The return map is evaluated with the labellers' stepping (the core's exact switch with RK4 and
-its located section and stick stops, `_SWITCH`), so the cycles are the fixed points of the
-*numerical* map the labels are computed with. Everything here runs on one compiled section
-kernel (lanes from any states, stopping at the section, at a stick, at a reversal or at a
-time; the first lanes' states recorded for the orbit traces):
+The return map is evaluated on the labeller itself (`_classify.run_queue`, with tables that
+end every trajectory at its first section crossing, stick or reversal, or at a time; the
+first trajectories' states recorded for the orbit traces), so the cycles are the fixed points
+of the *numerical* map the labels are computed with, and `jf.basins` compiles one kernel for
+both. Everything here runs on it:
 $A_\text{stick}$ by multisection, the cycles by the shared fixed-point search of the orbits
 package (one vectorised scan, then multisection of all brackets at once), the fate of the
 stick-exit orbit by following it from section to section through the interval table, as the
@@ -27,7 +27,6 @@ fast labeller does. Results are remembered per oscillator values and settings (`
 from __future__ import annotations
 
 import collections
-import functools
 import threading
 
 import equinox as eqx
@@ -39,111 +38,59 @@ from .. import _aot
 from .._checks import is_concrete
 from .._deprecated import renamed_kwargs, warn_deprecated
 from .._enum import RESULTS as _RESULTS
-from .._integrate import (
-    _C_REVERSE,
-    _cast_osc,
-    ExactSwitch,
-    init_lanes,
-    RESULTS,
-    resume,
-    RK4,
-    STOP_SECTION,
-    STOP_STICK,
-)
 from .._orbits import find_limit_cycles, LimitCycle, StickSlipCycle
 from .._orbits._search import polish_multisection, sign_changes
 from .._oscillator import BeltOscillator, require_single
 from .._report import ResultModule
-from ._classify import label_states, MAX_CYCLES, Tables
+from ._classify import (
+    AOT_OF,
+    labeller,
+    LANES,
+    MAX_CYCLES,
+    PIECE,
+    REC_LANES,
+    REVERSED,
+    SECTION,
+    STUCK,
+    Tables,
+)
 from ._codes import _CONTINUE, SLIDING_CYCLE, STEADY_SLIDING, STICK_SLIP
 
 
-# ----------------------------------------------------------------------------- section kernel
+# ----------------------------------------------------------------------------- section runs
 _RUN, _SECTION, _REVERSED, _TIMEOUT, _STUCK = 0, 1, 2, 3, 4
-_PAD = 256  # lanes of every kernel call (fixed shape: one compilation)
-_REC = 8192  # recorded steps per traced lane
-_REC_LANES = MAX_CYCLES  # lanes whose states are recorded
+_REC_LANES = REC_LANES  # trajectories whose states are recorded (the first of a call)
+_PAD = 256  # amplitudes per multisection round (one block of the search kernel's lanes)
 
 
-# the labellers' switch: the core's exact switch with RK4, stopping at the section and at
-# the first stick (the configuration of `_classify`, counters off as there: the section kernel
-# reads none of them; the same discrete flow as the labels)
-_SWITCH = ExactSwitch(tab=RK4, stop_at_section=True, stop_at_stick=True, stats=False)
-
-
-def _section_impl(osc, xi, v, dt, t_cap, stop_section, stop_reverse):
-    """Core lanes from `(xi, v)`, stepped with the labellers' switch until each lands on the
-    section (if `stop_section`; else it goes on), sticks, reverses (if `stop_reverse`),
-    fails or reaches `t_cap`. The first `_REC_LANES` lanes record `(t, xi, v)` after every
-    iteration that moves them."""
-    dtype = xi.dtype
-    osc = _cast_osc(osc, dtype)
-    xs = osc.steady_state()
-    n = xi.shape[0]
-    st0 = init_lanes(osc, xi, v, 0.0)
-    target = jnp.broadcast_to(t_cap, (n,))
-    nan = jnp.full((n,), jnp.nan, dtype)
-    c0 = dict(
-        st=st0,
-        status=jnp.zeros((n,), jnp.int32),
-        A_first=nan,
-        t_end=nan,
-        xi_end=nan,
-        nrev=jnp.zeros((n,), jnp.int32),
-        rec=jnp.zeros((_REC_LANES, _REC, 3), dtype),
-        nrec=jnp.zeros((_REC_LANES,), jnp.int32),
+def _section_tables(dtype, dt, t_cap, stop_section, stop_reverse) -> Tables:
+    """Tables that make the labeller end every trajectory at its first section crossing (if
+    `stop_section`; otherwise it goes on), stick or reversal (if `stop_reverse`), at a failure
+    or at `t_cap`: the labellers' discrete flow, with nothing classified. Both methods read
+    them so: the fast one's interval table and the brute one's first cycle bracket (every
+    amplitude within an infinite tolerance of 0) both give `SECTION`."""
+    code = SECTION if stop_section else _CONTINUE
+    bounds = np.full(MAX_CYCLES, np.inf)
+    bounds[0] = 0.0
+    ctol = np.zeros(MAX_CYCLES)
+    ctol[0] = np.inf
+    cl = np.full(MAX_CYCLES, _CONTINUE, np.int32)
+    cl[0] = code
+    return Tables(
+        dt=np.asarray(dt, dtype),
+        t_max=np.asarray(t_cap, dtype),
+        r_max=np.asarray(np.inf, dtype),
+        fp_stable=np.asarray(False),
+        fp_tol=np.asarray(0.0, dtype),
+        a_stick=np.asarray(np.inf, dtype),
+        bounds=np.asarray(bounds, dtype),
+        interval_labels=np.full(MAX_CYCLES + 1, code, np.int32),
+        cycle_labels=cl,
+        cycle_tol=np.asarray(ctol, dtype),
+        stick_label=np.asarray(STUCK, np.int32),
+        stop_reverse=np.asarray(bool(stop_reverse)),
+        use_pre=np.asarray(False),
     )
-
-    def cond(c):
-        return jnp.any(c["status"] == _RUN)
-
-    def body(c):
-        # (the proposal is not carried through the loop: one RK step in the compiled body)
-        st = c["st"]
-        pr = _SWITCH.propose(osc, st, target, dt)
-        new, moved = _SWITCH.accept(osc, st, pr, target)
-        run = c["status"] == _RUN
-        sec = run & (new.stop == STOP_SECTION) & (st.stop != STOP_SECTION)
-        stuck = run & (new.stop == STOP_STICK) & (st.stop != STOP_STICK)
-        rev = run & (pr.case == _C_REVERSE)
-        bad = run & (new.result != RESULTS.success)
-        status = jnp.where(
-            stuck,
-            _STUCK,
-            jnp.where(
-                sec & stop_section,
-                _SECTION,
-                jnp.where(
-                    rev & stop_reverse,
-                    _REVERSED,
-                    jnp.where(bad | (run & (new.t >= t_cap)), _TIMEOUT, c["status"]),
-                ),
-            ),
-        ).astype(jnp.int32)
-        stop = run & (status != _RUN)
-        A = new.xi - xs
-        m = (run & moved)[:_REC_LANES]
-        row = jnp.stack([new.t, new.xi, new.v], -1)[:_REC_LANES]
-        idx = jnp.where(m, c["nrec"], _REC)
-        rec = c["rec"].at[jnp.arange(_REC_LANES), idx].set(row, mode="drop")
-        # past the section when it is not a stop here
-        new = resume(new, sec & ~stop_section)
-        return dict(
-            st=new,
-            status=status,
-            A_first=jnp.where(sec & jnp.isnan(c["A_first"]), A, c["A_first"]),
-            t_end=jnp.where(stop, new.t, c["t_end"]),
-            xi_end=jnp.where(stop, new.xi, c["xi_end"]),
-            nrev=c["nrev"] + rev.astype(jnp.int32),
-            rec=rec,
-            nrec=jnp.minimum(c["nrec"] + m.astype(jnp.int32), _REC),
-        )
-
-    c = jax.lax.while_loop(cond, body, c0)
-    return c["status"], c["A_first"], c["t_end"], c["xi_end"], c["nrev"], c["rec"], c["nrec"]
-
-
-_section_jit = eqx.filter_jit(_section_impl)
 
 
 def _plain(osc):
@@ -184,44 +131,63 @@ def osc_constants(osc) -> dict:
 _PLAIN_LAST = (None, None)  # the last oscillator `_run` saw and its `_plain` form
 
 
-def _run(osc, xi, v, *, dt, t_cap, stop_section=True, stop_reverse=True):
-    """Numpy front end of `_section_jit`, in batches of `_PAD` lanes."""
-    xi = np.atleast_1d(np.asarray(xi, float))
-    v = np.broadcast_to(np.asarray(v, float), xi.shape)
-    n = xi.shape[0]
-    dtype = np.dtype(jnp.result_type(osc.D))
+def _kernel(method):
+    """The labeller the search runs on (the single-device one `jf.basins` labels with)."""
+    return labeller(method, LANES, jax.local_devices()[:1])[0]
+
+
+def _queue(osc, tb, xi, v, method):
+    """`run_queue` on the states `(xi, v)` with the tables `tb` (numpy in and out), in
+    blocks of `PIECE` states: the outputs of every block and those of the first."""
     global _PLAIN_LAST
     last = _PLAIN_LAST  # read once: another thread may replace it meanwhile
     if last[0] is not osc:  # a search calls this many times with one oscillator
         last = (osc, _plain(osc))
         _PLAIN_LAST = last
     po = last[1]
-    # numpy inputs: the kernel call transfers them (cheaper than one jnp.asarray each)
-    scalars = (
-        np.asarray(dt, dtype),
-        np.asarray(t_cap, dtype),
-        np.asarray(bool(stop_section)),
-        np.asarray(bool(stop_reverse)),
-    )
+    dtype = np.dtype(jnp.result_type(osc.D))
+    fn = _kernel(method)
+    name, body = AOT_OF[id(fn)]
+    n = xi.shape[0]
     outs = []
-    for s in range(0, max(n, 1), _PAD):
-        xb = np.full(_PAD, xi[s] if n else 0.0, dtype)
-        vb = np.full(_PAD, v[s] if n else 0.0, dtype)
-        k = min(_PAD, n - s)
+    for s in range(0, max(n, 1), PIECE):
+        k = min(PIECE, n - s)
+        xb = np.full(PIECE, xi[s] if n else 0.0, dtype)
+        vb = np.full(PIECE, v[s] if n else 0.0, dtype)
         xb[:k], vb[:k] = xi[s : s + k], v[s : s + k]
-        out = _aot.call("basins.section", _section_impl, _section_jit, po, xb, vb, *scalars)
-        outs.append([np.asarray(o) for o in out] + [k])
-    status = np.concatenate([o[0][: o[-1]] for o in outs])
-    A_first = np.concatenate([o[1][: o[-1]] for o in outs])
-    t_end = np.concatenate([o[2][: o[-1]] for o in outs])
-    xi_end = np.concatenate([o[3][: o[-1]] for o in outs])
-    nrev = np.concatenate([o[4][: o[-1]] for o in outs])
-    # traces of the first lanes of the first batch, the start state prepended
-    rec, nrec = outs[0][5], outs[0][6]
+        # numpy inputs: the kernel call transfers them (cheaper than one jnp.asarray each)
+        r = _aot.call(name, body, fn, po, tb, xb, vb, np.asarray([k], np.int32))
+        outs.append({key: np.asarray(val) for key, val in r.items()} | {"k": k})
+    cat = {
+        key: np.concatenate([o[key][: o["k"]] for o in outs])
+        for key in ("labels", "t", "xi", "A_first", "n_reversals")
+    }
+    return cat, outs[0]
+
+
+def _run(osc, xi, v, *, dt, t_cap, stop_section=True, stop_reverse=True, method="fast"):
+    """Trajectories from `(xi, v)`, stepped with the labellers' switch until each lands on the
+    section (if `stop_section`; else it goes on), sticks, reverses (if `stop_reverse`),
+    fails or reaches `t_cap`, on the labeller itself (`_section_tables`): status, first
+    section amplitude, end time and position, reversals, and the traces of the first
+    trajectories (the start state prepended to the states after every step)."""
+    xi = np.atleast_1d(np.asarray(xi, float))
+    v = np.broadcast_to(np.asarray(v, float), xi.shape)
+    n = xi.shape[0]
+    dtype = np.dtype(jnp.result_type(osc.D))
+    tb = _section_tables(dtype, dt, t_cap, stop_section, stop_reverse)
+    r, first = _queue(osc, tb, xi, v, method)
+    lab = r["labels"]
+    status = np.select(
+        [lab == SECTION, lab == STUCK, lab == REVERSED], [_SECTION, _STUCK, _REVERSED], _TIMEOUT
+    )
+    rec, nrec = first["rec"], first["n_rec"]
     traces = [
         np.concatenate([[[0.0, xi[j], v[j]]], rec[j, : nrec[j]]]) for j in range(min(n, _REC_LANES))
     ]
-    return dict(status=status, A=A_first, t=t_end, xi=xi_end, nrev=nrev, traces=traces)
+    return dict(
+        status=status, A=r["A_first"], t=r["t"], xi=r["xi"], nrev=r["n_reversals"], traces=traces
+    )
 
 
 def return_map_numeric(osc, amplitudes, *, dt=0.05, t_cap=200.0):
@@ -323,6 +289,8 @@ def _tables(dtype, dt, max_time, steady_stable, fp_tol, a_stick, bounds, il, lab
         cycle_labels=np.asarray(cl),
         cycle_tol=np.asarray(ct, dtype),
         stick_label=np.asarray(fate, jnp.int32),
+        stop_reverse=np.asarray(False),
+        use_pre=np.asarray(True),
     )
 
 
@@ -566,7 +534,7 @@ def _find_attractors(osc, method, dt, max_time, n_scan, cycles, cycle_search):
         # the labeller itself (brute method, or a case the section walk does not decide)
         tb = pre.tables(osc)
         fate = int(
-            _label_exit(osc, tb, jnp.asarray([x_exit], dtype), jnp.asarray([V0], dtype), method)
+            _label_exit(osc, tb, np.asarray([x_exit], dtype), np.asarray([V0], dtype), method)
         )
     exists = fate == STICK_SLIP
     if exists and grow[-1]:
@@ -695,13 +663,15 @@ def _exit_fate_fast(osc, dt, max_time, x_exit, V0, xs, a_stick, roots, il):
     return None
 
 
-@functools.partial(eqx.filter_jit)
-def _label_exit_jit(osc, tb, xi, v, method):
-    lab, _ = label_states(osc, tb, xi, v, method=method, lanes=1, use_pre=False)
-    return lab
-
-
 def _label_exit(osc, tb, xi, v, method):
-    # every stick means "returns to stick" here
-    tb = eqx.tree_at(lambda t: t.stick_label, tb, jnp.asarray(STICK_SLIP, jnp.int32))
-    return np.asarray(_label_exit_jit(_plain(osc), tb, xi, v, method))[0]
+    """The labeller's label of the states `(xi, v)` (the stick-exit state) with every stick
+    meaning "returns to stick" and no pre-labels (the exit state lies on the stick line)."""
+    tb = eqx.tree_at(
+        lambda t: (t.stick_label, t.use_pre),
+        tb,
+        (np.asarray(STICK_SLIP, np.int32), np.asarray(False)),
+    )
+    xi = np.atleast_1d(np.asarray(xi, float))
+    v = np.atleast_1d(np.asarray(v, float))
+    r, _ = _queue(osc, tb, xi, v, method)
+    return r["labels"][0]

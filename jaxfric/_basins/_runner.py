@@ -37,7 +37,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from .. import _aot, _threads
 from .._deprecated import renamed_kwargs, warn_deprecated
@@ -46,7 +45,7 @@ from .._oscillator import require_single
 from .._report import ResultModule
 from . import _checkpoint
 from ._attractors import Attractors, find_attractors, osc_constants, table_template
-from ._classify import label_states
+from ._classify import AOT_OF, labeller, LANES, PIECE
 from ._codes import label_name, STEADY_SLIDING, UNRESOLVED
 
 
@@ -385,39 +384,6 @@ class BasinMap(ResultModule):
 
 
 # ----------------------------------------------------------------------------- labeller
-_LABELLERS: dict = {}
-_AOT_OF: dict = {}  # id of a labeller kept in _LABELLERS -> its `_aot` name and body
-
-
-def _labeller(method, lanes, devices):
-    key = (method, lanes, tuple(d.id for d in devices))
-    if key in _LABELLERS:
-        return _LABELLERS[key]
-
-    def local(osc, tb, xi, v):
-        lab, it = label_states(osc, tb, xi, v, method=method, lanes=lanes)
-        return lab.astype(jnp.int8), it[None]
-
-    if len(devices) > 1:
-        mesh = Mesh(np.asarray(devices), ("d",))
-        body = jax.shard_map(
-            local,
-            mesh=mesh,
-            in_specs=(P(), P(), P("d"), P("d")),
-            out_specs=(P("d"), P("d")),
-            check_vma=False,
-        )
-        sharding = NamedSharding(mesh, P("d"))
-    else:
-        body = local
-        sharding = None
-    fn = (eqx.filter_jit(body), sharding)
-    if sharding is None:  # the unjitted body and its name, for a kernel kept on disk
-        _AOT_OF[id(fn[0])] = (f"basins.labeller/{method}/{lanes}", local)
-    _LABELLERS[key] = fn
-    return fn
-
-
 _WARMED: set = set()  # labeller signatures compiled (or being compiled) in this process
 _PIECE_MIN = 8192  # states per thread below which a chunk is labelled in one piece
 
@@ -439,22 +405,22 @@ def _spare_core() -> bool:
 
 
 def _warm_labeller(fn, sharding, posc, csize, dtype):
-    """Compile the labeller `fn` for the argument types of a `basins` call on a background
-    thread (XLA compiles without the GIL, so this overlaps the attractor search on a second
-    core); the labelling call then finds it compiled. Returns the thread, or None when the
-    signature was seen before, the call is sharded or no core is spare."""
+    """Compile the sharded labeller `fn` for the argument types of a `basins` call on a
+    background thread (XLA compiles without the GIL, so this overlaps the attractor search,
+    which runs on the single-device labeller, on a second core); the labelling call then finds
+    it compiled. Returns the thread, or None when the signature was seen before, the call is
+    not sharded or no core is spare."""
     leaves, treedef = jax.tree.flatten(posc)
     key = (id(fn), csize, str(dtype), treedef, tuple((np.shape(x), str(x.dtype)) for x in leaves))
-    if sharding is not None or key in _WARMED or not _spare_core():
+    if sharding is None or key in _WARMED or not _spare_core():
         return None
     _WARMED.add(key)
-    xi = jax.device_put(np.zeros(csize, dtype))
+    xi = jax.device_put(np.zeros(csize, dtype), sharding)
+    nvalid = jax.device_put(np.zeros(csize // PIECE, np.int32), sharding)
 
     def work():
         try:
-            aot = _AOT_OF.get(id(fn))
-            if aot is None or not _aot.prepare(*aot, posc, table_template(dtype), xi, xi):
-                fn.lower(posc, table_template(dtype), xi, xi).compile()
+            fn.lower(posc, table_template(dtype), xi, xi, nvalid).compile()
         except Exception:  # pragma: no cover - the labelling call compiles it then
             pass
 
@@ -547,9 +513,8 @@ def basins(
       `UNRESOLVED` (`t_max=` is its deprecated name).
     - `chunk_size`: states per chunk (default 65536, as in [`jaxfric.simulate`][]; memory
       bound; results are written chunk by chunk).
-    - `lanes`: lanes of the work queue per device (default: 4096, fewer for small chunks:
-      about a quarter of the states per device, at least 256, a power of two). The labels do
-      not depend on it.
+    - `lanes`: lanes of the work queue per device (default 256, the kernel the attractor
+      search runs on; at most 8192). The labels do not depend on it.
     - `devices`: the devices to shard each chunk over, a sequence of `jax.Device` (default:
       `jax.local_devices()`).
     - `checkpoint`: a directory for chunk files and the manifest; a second identical call
@@ -590,28 +555,24 @@ def basins(
     devices = list(resolve_devices(devices, "basins"))
     nd = len(devices)
     chunk_size = int(min(int(chunk_size), spec.n))
-    # on one CPU device a chunk of many states is labelled in pieces at once, one per host
-    # thread (`_threads`); chunks (and their checkpoint files) stay as they are
+    # a chunk is labelled in pieces of at most `PIECE` states per device, several at once
+    # on host threads (`_threads`) on one CPU device; chunks (and their checkpoint files)
+    # stay as they are
     n_thr = _threads.workers(devices)
-    n_pieces = n_thr if chunk_size >= _PIECE_MIN * n_thr else 1
+    n_pieces = max(1, -(-chunk_size // (nd * PIECE)))
+    if chunk_size >= _PIECE_MIN * n_thr:
+        n_pieces = max(n_pieces, n_thr)
     piece = -(-chunk_size // n_pieces)
-    # padded piece length: a power of two (>= 512) times the device count, so that calls with
-    # different numbers of states share one compiled labeller
-    per_dev = -(-piece // nd)
-    csize = nd * max(512, 1 << (per_dev - 1).bit_length())
+    csize = nd * PIECE
     n_chunks = -(-spec.n // chunk_size)
-    if lanes is None:
-        # a few states per lane: fewer lanes cost less per step than the idle tail of a queue
-        # with about one state per lane (5000 samples: 1024 lanes ran 1.6x faster than 4096)
-        quarter = max(1, per_dev // 4)
-        lanes = min(4096, max(256, 1 << (quarter.bit_length() - 1)))
-    lanes_dev = int(min(int(lanes), csize // nd))
-    fn, sharding = _labeller(method, lanes_dev, devices)
+    lanes_dev = int(min(LANES if lanes is None else int(lanes), PIECE))
+    fn, sharding = labeller(method, lanes_dev, devices)
     dtype = jnp.result_type(osc.D)
     posc = _plain_osc(osc, dtype)  # one labeller for every oscillator of a law type
     warm = None
     if attractors is None:
-        # the labeller compiles on another thread while the attractors are searched
+        # a sharded labeller compiles on another thread while the attractors are searched
+        # (on one device the search runs on the labeller itself)
         warm = _warm_labeller(fn, sharding, posc, csize, dtype)
         attractors = find_attractors(osc, method=method, dt=dt, max_time=max_time, cycles=cycles)
     t_att = time.perf_counter() - t_start
@@ -659,18 +620,26 @@ def basins(
 
     def label_piece(ab):
         a, b = ab
-        pad = np.empty((csize, 2))
-        pad[:, 0], pad[:, 1] = xs, 0.0  # padding: the steady state, labelled at once
-        pad[: b - a] = spec.states(a, b)
+        k = b - a
+        per = -(-k // nd)  # the states are spread evenly over the devices' blocks
+        pad = np.empty((nd, PIECE, 2))
+        pad[..., 0], pad[..., 1] = xs, 0.0  # padding (never integrated)
+        states = spec.states(a, b)
+        counts = np.array([max(0, min(per, k - d * per)) for d in range(nd)], np.int32)
+        for d in range(nd):
+            pad[d, : counts[d]] = states[d * per : d * per + counts[d]]
         # (a transfer: `jnp.asarray` of a numpy array compiles a kernel per shape)
-        xi = jax.device_put(np.asarray(pad[:, 0], dtype))
-        v = jax.device_put(np.asarray(pad[:, 1], dtype))
+        xi = jax.device_put(np.asarray(pad[..., 0].reshape(-1), dtype))
+        v = jax.device_put(np.asarray(pad[..., 1].reshape(-1), dtype))
+        nvalid = jax.device_put(counts)
         if sharding is not None:
-            xi = jax.device_put(xi, sharding)
-            v = jax.device_put(v, sharding)
-        aot = _AOT_OF.get(id(fn))
-        lab, it = fn(posc, tb, xi, v) if aot is None else _aot.call(*aot, fn, posc, tb, xi, v)
-        return np.asarray(lab)[: b - a], int(np.max(np.asarray(it)))
+            xi, v, nvalid = (jax.device_put(x, sharding) for x in (xi, v, nvalid))
+        aot = AOT_OF.get(id(fn))
+        args = (posc, tb, xi, v, nvalid)
+        r = fn(*args) if aot is None else _aot.call(*aot, fn, *args)
+        lab = np.asarray(r["labels"]).reshape(nd, PIECE)
+        lab = np.concatenate([lab[d, : counts[d]] for d in range(nd)])
+        return lab, int(np.max(np.asarray(r["iterations"])))
 
     for i in mine:
         a, b = i * chunk_size, min((i + 1) * chunk_size, spec.n)
