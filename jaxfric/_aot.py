@@ -18,16 +18,20 @@ file and renamed into place, as the cache's.
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
 import pathlib
 import pickle
 import threading
+import time
 import types
 
 import jax
 import numpy as np
 
 from ._cache import write_atomic
+
+_log = logging.getLogger("jaxfric")
 
 
 _LOADED: dict = {}  # (name, treedef, avals) -> compiled executable, in this process
@@ -135,9 +139,14 @@ def _load_or_compile(name, fn, leaves, treedef, avals):
     def flat(*xs):
         return fn(*jax.tree.unflatten(treedef, xs))
 
+    t0 = time.perf_counter()
     lowered = jax.jit(flat).lower(*leaves)
+    t1 = time.perf_counter()
     hits = _cache_hits()  # (after tracing: eager operations there can hit the cache too)
     exe = lowered.compile()
+    _log.debug(
+        "kernel %s: traced in %.2f s, compiled in %.2f s", name, t1 - t0, time.perf_counter() - t1
+    )
     # An executable that JAX read from its own cache is not written again: serialised a
     # second time it can lack compiled functions. Only fresh compilations are kept.
     if _cache_hits() != hits or not _builtin_tree(exe.out_tree):
