@@ -31,6 +31,7 @@ import numpy as np
 
 from ._cache import write_atomic
 
+
 _log = logging.getLogger("jaxfric")
 
 

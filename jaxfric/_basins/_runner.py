@@ -405,14 +405,13 @@ def _spare_core() -> bool:
 
 
 def _warm_labeller(fn, sharding, posc, csize, dtype):
-    """Compile the sharded labeller `fn` for the argument types of a `basins` call on a
-    background thread (XLA compiles without the GIL, so this overlaps the attractor search,
-    which runs on the single-device labeller, on a second core); the labelling call then finds
-    it compiled. Returns the thread, or None when the signature was seen before, the call is
-    not sharded or no core is spare."""
+    """Compile the labeller `fn` for the argument types of a `basins` call on a background
+    thread (XLA compiles without the GIL, so this overlaps host work, or the attractor search
+    for a sharded labeller, on a second core); the call then finds it compiled. Returns the
+    thread, or None when the signature was seen before or no core is spare."""
     leaves, treedef = jax.tree.flatten(posc)
     key = (id(fn), csize, str(dtype), treedef, tuple((np.shape(x), str(x.dtype)) for x in leaves))
-    if sharding is None or key in _WARMED or not _spare_core():
+    if key in _WARMED or not _spare_core():
         return None
     _WARMED.add(key)
     xi = jax.device_put(np.zeros(csize, dtype), sharding)
@@ -420,7 +419,10 @@ def _warm_labeller(fn, sharding, posc, csize, dtype):
 
     def work():
         try:
-            fn.lower(posc, table_template(dtype), xi, xi, nvalid).compile()
+            args = (posc, table_template(dtype), xi, xi, nvalid)
+            aot = AOT_OF.get(id(fn))
+            if aot is None or not _aot.prepare(*aot, *args):
+                fn.lower(*args).compile()
         except Exception:  # pragma: no cover - the labelling call compiles it then
             pass
 
@@ -571,9 +573,13 @@ def basins(
     posc = _plain_osc(osc, dtype)  # one labeller for every oscillator of a law type
     warm = None
     if attractors is None:
-        # a sharded labeller compiles on another thread while the attractors are searched
-        # (on one device the search runs on the labeller itself)
+        # the labeller compiles on another thread meanwhile: on one device (the search runs
+        # on it) while the oscillator's constants are evaluated, sharded during the search
         warm = _warm_labeller(fn, sharding, posc, csize, dtype)
+        if warm is not None and sharding is None:
+            osc_constants(osc)
+            warm.join()
+            warm = None
         attractors = find_attractors(osc, method=method, dt=dt, max_time=max_time, cycles=cycles)
     t_att = time.perf_counter() - t_start
     tb = attractors.tables(osc)
