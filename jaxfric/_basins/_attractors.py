@@ -47,19 +47,20 @@ from ._classify import (
     labeller,
     LANES,
     MAX_CYCLES,
+    pad_piece,
     PIECE,
     REC_LANES,
     REVERSED,
     SECTION,
     STUCK,
     Tables,
+    unpad,
 )
 from ._codes import _CONTINUE, SLIDING_CYCLE, STEADY_SLIDING, STICK_SLIP
 
 
 # ----------------------------------------------------------------------------- section runs
-_RUN, _SECTION, _REVERSED, _TIMEOUT, _STUCK = 0, 1, 2, 3, 4
-_REC_LANES = REC_LANES  # trajectories whose states are recorded (the first of a call)
+_SECTION, _REVERSED, _TIMEOUT, _STUCK = 1, 2, 3, 4
 _PAD = 256  # amplitudes per multisection round (one block of the search kernel's lanes)
 
 
@@ -151,18 +152,15 @@ def _queue(osc, tb, xi, v, method):
     n = xi.shape[0]
     outs = []
     for s in range(0, max(n, 1), PIECE):
-        k = min(PIECE, n - s)
-        xb = np.full(PIECE, xi[s] if n else 0.0, dtype)
-        vb = np.full(PIECE, v[s] if n else 0.0, dtype)
-        xb[:k], vb[:k] = xi[s : s + k], v[s : s + k]
+        xb, vb, counts = pad_piece(xi[s : s + PIECE], v[s : s + PIECE], 1, dtype)
         # numpy inputs: the kernel call transfers them (cheaper than one jnp.asarray each)
-        r = _aot.call(name, body, fn, po, tb, xb, vb, np.asarray([k], np.int32))
-        outs.append({key: np.asarray(val) for key, val in r.items()} | {"k": k})
+        r = _aot.call(name, body, fn, po, tb, xb, vb, counts)
+        outs.append((counts, {key: np.asarray(val) for key, val in r.items()}))
     cat = {
-        key: np.concatenate([o[key][: o["k"]] for o in outs])
+        key: np.concatenate([unpad(o[key], c) for c, o in outs])
         for key in ("labels", "t", "xi", "A_first", "n_reversals")
     }
-    return cat, outs[0]
+    return cat, outs[0][1]
 
 
 def _run(osc, xi, v, *, dt, t_cap, stop_section=True, stop_reverse=True, method="fast"):
@@ -183,7 +181,7 @@ def _run(osc, xi, v, *, dt, t_cap, stop_section=True, stop_reverse=True, method=
     )
     rec, nrec = first["rec"], first["n_rec"]
     traces = [
-        np.concatenate([[[0.0, xi[j], v[j]]], rec[j, : nrec[j]]]) for j in range(min(n, _REC_LANES))
+        np.concatenate([[[0.0, xi[j], v[j]]], rec[j, : nrec[j]]]) for j in range(min(n, REC_LANES))
     ]
     return dict(
         status=status, A=r["A_first"], t=r["t"], xi=r["xi"], nrev=r["n_reversals"], traces=traces

@@ -292,6 +292,30 @@ _LABELLERS: dict = {}
 AOT_OF: dict = {}  # id of a single-device labeller -> its `_aot` name and body
 
 
+def pad_piece(xi, v, nd: int, dtype):
+    """The labeller's inputs for up to `nd * PIECE` states `(xi, v)`: the states spread evenly
+    over `nd` device blocks of `PIECE`, each padded with the first state (padding is never
+    integrated), flattened, and the number of real states per block (`n_valid`)."""
+    k = len(xi)
+    per = -(-k // nd)
+    counts = np.array([max(0, min(per, k - d * per)) for d in range(nd)], np.int32)
+    fill = (xi[0], v[0]) if k else (0.0, 0.0)
+    out = []
+    for x, f in zip((xi, v), fill):
+        blocks = np.full((nd, PIECE), f, dtype)
+        for d in range(nd):
+            blocks[d, : counts[d]] = x[d * per : d * per + counts[d]]
+        out.append(blocks.reshape(-1))
+    return out[0], out[1], counts
+
+
+def unpad(x, counts):
+    """The real states' entries of a labeller output `x` of `len(counts) * PIECE` entries
+    (the inverse of `pad_piece`)."""
+    x = np.asarray(x).reshape(len(counts), -1, *np.shape(x)[1:])
+    return np.concatenate([x[d, :c] for d, c in enumerate(counts)])
+
+
 def labeller(method: str, lanes: int, devices):
     """The jitted `run_queue` for `method`, `lanes` per device and `devices` (one kernel per
     setting, kept for the process), and its sharding (None on one device). Arguments

@@ -45,7 +45,7 @@ from .._oscillator import require_single
 from .._report import ResultModule
 from . import _checkpoint
 from ._attractors import Attractors, find_attractors, osc_constants, table_template
-from ._classify import AOT_OF, labeller, LANES, PIECE
+from ._classify import AOT_OF, labeller, LANES, pad_piece, PIECE, unpad
 from ._codes import label_name, STEADY_SLIDING, UNRESOLVED
 
 
@@ -621,31 +621,18 @@ def basins(
     bar = _Progress(len(mine), bool(progress))
     labels = np.full(spec.n, -128, np.int8)
     computed, loaded, iters = [], [], 0
-    xs = osc_constants(osc)["xs"]
     t_label = 0.0
 
     def label_piece(ab):
         a, b = ab
-        k = b - a
-        per = -(-k // nd)  # the states are spread evenly over the devices' blocks
-        pad = np.empty((nd, PIECE, 2))
-        pad[..., 0], pad[..., 1] = xs, 0.0  # padding (never integrated)
         states = spec.states(a, b)
-        counts = np.array([max(0, min(per, k - d * per)) for d in range(nd)], np.int32)
-        for d in range(nd):
-            pad[d, : counts[d]] = states[d * per : d * per + counts[d]]
+        xi, v, counts = pad_piece(states[:, 0], states[:, 1], nd, dtype)
         # (a transfer: `jnp.asarray` of a numpy array compiles a kernel per shape)
-        xi = jax.device_put(np.asarray(pad[..., 0].reshape(-1), dtype))
-        v = jax.device_put(np.asarray(pad[..., 1].reshape(-1), dtype))
-        nvalid = jax.device_put(counts)
-        if sharding is not None:
-            xi, v, nvalid = (jax.device_put(x, sharding) for x in (xi, v, nvalid))
+        xi, v, nvalid = (jax.device_put(x, sharding) for x in (xi, v, counts))
         aot = AOT_OF.get(id(fn))
         args = (posc, tb, xi, v, nvalid)
         r = fn(*args) if aot is None else _aot.call(*aot, fn, *args)
-        lab = np.asarray(r["labels"]).reshape(nd, PIECE)
-        lab = np.concatenate([lab[d, : counts[d]] for d in range(nd)])
-        return lab, int(np.max(np.asarray(r["iterations"])))
+        return unpad(r["labels"], counts), int(np.max(np.asarray(r["iterations"])))
 
     for i in mine:
         a, b = i * chunk_size, min((i + 1) * chunk_size, spec.n)
