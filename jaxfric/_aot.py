@@ -43,16 +43,20 @@ _KEY_LOCKS: dict = {}
 _SOURCE: list = []  # the package's source hash, computed once
 _SUFFIX = ".jaxfric-exe"
 
+# Compiler options shared by both sets: XLA:CPU's copy insertion analyses the regions of a
+# loop and of a conditional, and leaves out copies of loop state that the default inserts
+# around them (the values are the same; it only removes buffer copies).
+_REGION_COPIES = {"xla_cpu_copy_insertion_use_region_analysis": True}
 # Compiler options of the latency-bound kernels (orbits of a few lanes, one averaging
 # analysis): XLA:CPU's classic fusion emitters compile them faster, and their run time is
 # loop overhead either way; the batch kernels keep the default emitters, which vectorise
 # better. The values are the same (tests compare both compilations bit for bit). Both option
 # sets are XLA:CPU options; they are not tested on other backends.
-QUICK_COMPILE = types.MappingProxyType({"xla_cpu_use_fusion_emitters": False})
+QUICK_COMPILE = types.MappingProxyType({"xla_cpu_use_fusion_emitters": False, **_REGION_COPIES})
 # Compiler options of the batch kernels (`simulate`'s chunks, the basin labeller): XLA:CPU
 # prefers 512-bit vectors where the CPU has them (AVX-512), which runs their elementwise steps
 # faster with the same values (a test compiles both ways and compares them bit for bit).
-BATCH_COMPILE = types.MappingProxyType({"xla_cpu_prefer_vector_width": 512})
+BATCH_COMPILE = types.MappingProxyType({"xla_cpu_prefer_vector_width": 512, **_REGION_COPIES})
 
 
 def _folder() -> pathlib.Path | None:

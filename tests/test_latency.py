@@ -2,6 +2,7 @@
 and the shortcuts taken for that give the values of the plain computation."""
 
 import logging
+import re
 
 import jax
 import jax.numpy as jnp
@@ -283,6 +284,11 @@ def test_kept_executables_pruned_least_recently_used(tmp_path):
     assert other.exists()
 
 
+def _copies(exe) -> int:
+    """The buffer copies in the optimised program of a compiled executable."""
+    return len(re.findall(r"= \S+ copy\(", exe.as_text()))
+
+
 def _both_compilations(fn, *args, options=None):
     """`fn(*args)` compiled with XLA's default options and with `options` (default
     `_aot.QUICK_COMPILE`)."""
@@ -293,8 +299,10 @@ def _both_compilations(fn, *args, options=None):
     lowered = jax.jit(fn).lower(*args)
     exe_default = lowered.compile()
     exe_other = lowered.compile(compiler_options=options)
-    if quick:  # the emitters change the compiled program (the vector width only its code)
-        assert exe_default.as_text() != exe_other.as_text()
+    # both sets change the compiled program (the emitters, and the copies that region analysis
+    # leaves out; the vector width changes only the generated code)
+    assert exe_default.as_text() != exe_other.as_text()
+    assert _copies(exe_other) < _copies(exe_default)
     return jax.tree.leaves(exe_default(*args)), jax.tree.leaves(exe_other(*args))
 
 
