@@ -87,8 +87,9 @@ _PLAIN_BASE = (
     "cubic threaded",
     "cubic threaded32k",
 )
-# each also compiled as jaxfric compiles its batch kernels (`_aot.BATCH_COMPILE`: XLA:CPU
-# prefers 512-bit vectors), so that the ceiling has every advantage the exact switch has
+# each also compiled as jaxfric compiles its batch kernels (`_aot.BATCH_COMPILE`: 512-bit
+# vectors, region analysis in copy insertion), so that the ceiling has every advantage the
+# exact switch has
 PLAIN_VARIANTS = _PLAIN_BASE + tuple(f"{v} w512" for v in _PLAIN_BASE)
 WIDE_OPTIONS = dict(BATCH_COMPILE)
 # lanes per chunk of the threaded plain scans: jaxfric's rule, and a larger chunk

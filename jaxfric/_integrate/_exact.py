@@ -385,14 +385,17 @@ def _exact_advance(
 
     def one(c):
         t, t_c, xi, v, a, n_steps = c
-        trunc, h = _nominal_step_at(t, t_c, t_target, dt)
+        _, h = _nominal_step_at(t, t_c, t_target, dt)
         # (h is dt wherever a lane moves, but the array keeps the arithmetic of the full
         # iteration: XLA reassociates products with a scalar)
         xi1, v1, a1 = _rk(accel, xi, v, a, h, tab)
 
         def decide(ops):
             # 1: an ordinary slip step, 2: an ordinary stick step, 0: left to the full iteration
-            t, xi, v, a, xi1, v1, a1, h = ops
+            t, t_c, xi, v, a, xi1, v1, a1, h = ops
+            # (the step test again, from the clock: passed in, it would be a buffer of its own,
+            # written and read every step)
+            trunc, _ = _nominal_step_at(t, t_c, t_target, dt)
             g0, g1 = _slip_margins(V0, s, v, v1)
             delta, _, _ = _event_delta(V0, v1, a1)
             finite = jnp.isfinite(xi1) & jnp.isfinite(v1) & jnp.isfinite(a1) & jnp.isfinite(delta)
@@ -407,7 +410,7 @@ def _exact_advance(
 
         # (a conditional's result is written out once: fused, XLA would recompute the test
         # inside each of the state's updates; the predicate is never false for dt > 0)
-        ops = (t, xi, v, a, xi1, v1, a1, h)
+        ops = (t, t_c, xi, v, a, xi1, v1, a1, h)
         code = lax.cond(dt > 0, decide, lambda ops: jnp.zeros(ops[0].shape, jnp.int8), ops)
         slip = code == 1
         stuck = code == 2
