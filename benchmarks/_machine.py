@@ -94,21 +94,40 @@ def vm_hwm_mb() -> float:
     return float("nan")
 
 
+def speed_probe(repeat: int = 5) -> float:
+    """Seconds, best of `repeat`, of a fixed single-threaded numpy workload (elementwise
+    `exp`, `sin` and arithmetic on 2^20 doubles, ten times). The same code on the same
+    machine: a larger value at another time means that the shared host ran slower then, which
+    puts the absolute timings of a run in context (ratios within a run do not need it)."""
+    import numpy as np
+
+    x = np.linspace(0.0, 1.0, 1 << 20)
+    best = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        for _ in range(10):
+            x = np.exp(-x) * np.sin(x) + 0.5
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
 def run_record(*dist_names: str) -> dict:
-    """What every result JSON starts with: commit, machine, versions, load and time at start.
-    Call `finish_record` on it at the end."""
+    """What every result JSON starts with: commit, machine, versions, load, the speed probe and
+    time at start. Call `finish_record` on it at the end."""
     return {
         "git": git_commit(),
         "machine": machine(),
         "versions": versions(*dist_names),
         "loadavg_start": load_average(),
+        "speed_probe_start_s": speed_probe(),
         "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
 
 
 def finish_record(rec: dict) -> dict:
-    """Add load and time at the end to a `run_record`."""
+    """Add load, the speed probe and time at the end to a `run_record`."""
     rec["loadavg_end"] = load_average()
+    rec["speed_probe_end_s"] = speed_probe()
     rec["finished_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     return rec
 

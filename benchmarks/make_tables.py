@@ -77,11 +77,18 @@ def run_header(r, name):
         else ""
     )
     vers = ", ".join(f"{k} {x}" for k, x in v.items() if x)
+    probe = ""
+    if "speed_probe_start_s" in e:
+        probe = (
+            f"; speed probe (`_machine.speed_probe`, lower is faster) "
+            f"{e['speed_probe_start_s']:.3f} s at start, {e.get('speed_probe_end_s', math.nan):.3f} s "
+            "at end"
+        )
     return [
         f"From `benchmarks/results/{name}` ({mode} run, commit {commit}, started "
         f"{e.get('started_utc', '?')}): {m['cpu_model']}, {m['nproc']} CPUs; load average "
-        f"{e.get('loadavg_start', ['?'])[0]} at start, {e.get('loadavg_end', ['?'])[0]} at end; "
-        f"{vers}.{warn}",
+        f"{e.get('loadavg_start', ['?'])[0]} at start, {e.get('loadavg_end', ['?'])[0]} at end"
+        f"{probe}; {vers}.{warn}",
         "",
     ]
 
