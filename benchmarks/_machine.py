@@ -31,8 +31,8 @@ def load_average() -> list[float]:
 
 
 def git_commit(path: str | None = None) -> dict:
-    """Commit hash, branch and whether the checkout has uncommitted changes (a result from a
-    dirty tree cannot be reproduced from the hash alone)."""
+    """Commit hash, branch and whether the checkout has uncommitted changes other than
+    benchmark outputs (a result from a dirty tree cannot be reproduced from the hash alone)."""
     where = path or os.path.dirname(os.path.abspath(__file__))
 
     def git(*args):
@@ -45,6 +45,15 @@ def git_commit(path: str | None = None) -> dict:
         return p.stdout.strip() if p.returncode == 0 else None
 
     status = git("status", "--porcelain", "--untracked-files=no")
+    if status is not None:
+        # the results of earlier runs (and the tables made from them) are outputs: a run of
+        # one script after another, before they are committed, is still reproducible
+        outputs = ("benchmarks/results/", "benchmarks/README.md", "README.md")
+        status = "\n".join(
+            line
+            for line in status.splitlines()
+            if not line.split(maxsplit=1)[-1].startswith(outputs)
+        )
     return {
         "commit": git("rev-parse", "HEAD"),
         "branch": git("rev-parse", "--abbrev-ref", "HEAD"),
@@ -94,21 +103,43 @@ def vm_hwm_mb() -> float:
     return float("nan")
 
 
-def speed_probe(repeat: int = 5) -> float:
-    """Seconds, best of `repeat`, of a fixed single-threaded numpy workload (elementwise
-    `exp`, `sin` and arithmetic on 2^20 doubles, ten times). The same code on the same
-    machine: a larger value at another time means that the shared host ran slower then, which
-    puts the absolute timings of a run in context (ratios within a run do not need it)."""
-    import numpy as np
+def speed_probe(repeat: int = 5) -> dict:
+    """Seconds, best of `repeat`, of a fixed JAX workload (a jitted loop of 200 elementwise
+    `exp`/`sin` steps over 2^16 float32 values), called once and twice at once from two
+    threads. The same code on the same machine: larger values at another time mean that the
+    shared host ran slower then, which puts the absolute timings of a run in context (ratios
+    within a run do not need it). JAX is imported here, in the process that records the run."""
+    import threading
 
-    x = np.linspace(0.0, 1.0, 1 << 20)
-    best = math.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for _ in range(10):
-            x = np.exp(-x) * np.sin(x) + 0.5
-        best = min(best, time.perf_counter() - t0)
-    return best
+    import jax
+    import jax.numpy as jnp
+
+    @jax.jit
+    def kernel(x):
+        return jax.lax.fori_loop(0, 200, lambda i, x: jnp.exp(-x) * jnp.sin(x) + 0.5, x)
+
+    x = jnp.linspace(0.0, 1.0, 1 << 16, dtype=jnp.float32)
+    kernel(x).block_until_ready()
+
+    def once():
+        kernel(x).block_until_ready()
+
+    def twice():
+        threads = [threading.Thread(target=once) for _ in range(2)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+
+    out = {}
+    for name, fn in (("one_call_s", once), ("two_calls_at_once_s", twice)):
+        best = math.inf
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            fn()
+            best = min(best, time.perf_counter() - t0)
+        out[name] = best
+    return out
 
 
 def run_record(*dist_names: str) -> dict:
@@ -119,7 +150,7 @@ def run_record(*dist_names: str) -> dict:
         "machine": machine(),
         "versions": versions(*dist_names),
         "loadavg_start": load_average(),
-        "speed_probe_start_s": speed_probe(),
+        "speed_probe_start": speed_probe(),
         "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
 
@@ -127,7 +158,7 @@ def run_record(*dist_names: str) -> dict:
 def finish_record(rec: dict) -> dict:
     """Add load, the speed probe and time at the end to a `run_record`."""
     rec["loadavg_end"] = load_average()
-    rec["speed_probe_end_s"] = speed_probe()
+    rec["speed_probe_end"] = speed_probe()
     rec["finished_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     return rec
 

@@ -78,11 +78,16 @@ def run_header(r, name):
     )
     vers = ", ".join(f"{k} {x}" for k, x in v.items() if x)
     probe = ""
-    if "speed_probe_start_s" in e:
+    if "speed_probe_start" in e:
+        a, b = e["speed_probe_start"], e.get("speed_probe_end") or {}
+
+        def ms(d, k):
+            return f"{1e3 * d[k]:.1f}" if k in d else "?"
+
         probe = (
-            f"; speed probe (`_machine.speed_probe`, lower is faster) "
-            f"{e['speed_probe_start_s']:.3f} s at start, {e.get('speed_probe_end_s', math.nan):.3f} s "
-            "at end"
+            "; speed probe (`_machine.speed_probe`, lower is faster: one call / two at once) "
+            f"{ms(a, 'one_call_s')} / {ms(a, 'two_calls_at_once_s')} ms at start, "
+            f"{ms(b, 'one_call_s')} / {ms(b, 'two_calls_at_once_s')} ms at end"
         )
     return [
         f"From `benchmarks/results/{name}` ({mode} run, commit {commit}, started "
