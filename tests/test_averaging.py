@@ -470,6 +470,36 @@ def test_maps_from_signs_equal_quadrature(paper, law, monkeypatch):
     assert np.isfinite(fast[0]).sum() >= 4 and np.isfinite(fast[2]).sum() >= 8
 
 
+@pytest.mark.slow
+def test_grouped_chunks_equal_one_call_per_chunk(paper, monkeypatch):
+    """A map of many chunks runs them a group to a call (`_common._run_group`, a loop over
+    the chunks inside one kernel); every value is that of one call per chunk, bit for bit.
+    The group is made small here so that a small map has several groups (and padding)."""
+    from jaxfric._averaging import _common
+
+    x, y = ("D", jnp.linspace(0.0, 0.1, 12)), ("alpha", jnp.linspace(0.1, 10.0, 12))
+
+    def results():
+        sm = jf.stability_map(paper, x, y)
+        return [np.asarray(v) for v in jax.tree.leaves(sm) if hasattr(v, "dtype")]
+
+    one_by_one = results()
+    groups = []
+    run_group = _common._run_group
+    monkeypatch.setattr(_common, "_GROUP", 2)
+    monkeypatch.setattr(_common, "_GROUP_FROM", 2)
+    monkeypatch.setattr(
+        _common, "_run_group", lambda fn, *a: groups.append(fn.__name__) or run_group(fn, *a)
+    )
+    grouped = results()
+    assert {"_scan_point", "_polish_point"} <= set(groups)
+    assert len(grouped) == len(one_by_one) > 0
+    for a, b in zip(grouped, one_by_one):
+        assert a.dtype == b.dtype and a.shape == b.shape
+        assert a.tobytes() == b.tobytes()
+    assert np.isfinite(np.asarray(jf.stability_map(paper, x, y).cycle_amplitude)).sum() >= 4
+
+
 def test_float32_dtype(paper):
     osc32 = jax.tree.map(
         lambda x: jnp.asarray(x, jnp.float32) if isinstance(x, jax.Array) else x, paper

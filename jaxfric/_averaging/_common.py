@@ -138,6 +138,36 @@ def _run_chunk(fn, statics, shared, batched):
     )
 
 
+def _group_body(fn, statics, shared, stacked):
+    """`_chunk_body` of every chunk of `stacked` (chunks on the leading axis), one after the
+    other inside one kernel."""
+    return jax.lax.map(lambda part: _chunk_body(fn, statics, shared, part), stacked)
+
+
+_group_kernel = eqx.filter_jit(_group_body)
+
+
+def _run_group(fn, statics, shared, stacked):
+    """`_run_chunk` of every chunk of `stacked`, in one call (`_group_body`)."""
+    fname = _aot.function_name(fn)
+    name = None if fname is None else _aot.plain_name("averaging.map_groups", fname, statics)
+    return _aot.call(
+        name,
+        lambda s, b: _group_body(fn, statics, s, b),
+        lambda s, b: _group_kernel(fn, statics, s, b),
+        shared,
+        stacked,
+    )
+
+
+# A map of at least `_GROUP_FROM` chunks runs them `_GROUP` to a call (`_run_group`): a small
+# chunk (Newton's polish of a large map gets 16 points, the chunk size whose values it must
+# equal) costs about as much to dispatch as to compute. The chunks' values are the same either
+# way (a test compares them bit for bit).
+_GROUP = 64
+_GROUP_FROM = 2 * _GROUP
+
+
 def map_points(fn, batched, shared=None, statics=(), *, cost=1, size=None):
     """`jax.vmap(lambda b: fn(b, shared, *statics))(batched)`, evaluated in fixed-size chunks.
 
@@ -150,10 +180,14 @@ def map_points(fn, batched, shared=None, statics=(), *, cost=1, size=None):
     n = int(leaves[0].shape[0])
     size = chunk_size(n, cost) if size is None else int(size)
     n_chunks = -(-n // size)
-    pad = n_chunks * size - n
     # Concrete inputs are cut into chunks on the host: slicing a JAX array with a new offset
     # would dispatch (and compile) one slice operation per chunk and leaf.
     concrete = all(is_concrete(x) for x in leaves)
+    shared_concrete = all(is_concrete(x) for x in jax.tree.leaves(shared))
+    group = _GROUP if concrete and shared_concrete and n_chunks >= _GROUP_FROM else 1
+    if group > 1:
+        n_chunks = -(-n_chunks // group)  # the calls: groups of `group` chunks
+    pad = n_chunks * group * size - n
     xp = np if concrete else jnp
     if concrete:
         batched = jax.tree.map(np.asarray, batched)
@@ -164,10 +198,19 @@ def map_points(fn, batched, shared=None, statics=(), *, cost=1, size=None):
         )
 
     def run(i):
+        if group > 1:
+            part = jax.tree.map(
+                lambda x: x[i * group * size : (i + 1) * group * size].reshape(
+                    group, size, *x.shape[1:]
+                ),
+                batched,
+            )
+            out = _run_group(fn, statics, shared, part)
+            return jax.tree.map(lambda x: np.asarray(x).reshape(-1, *x.shape[2:]), out)
         part = jax.tree.map(lambda x: x[i * size : (i + 1) * size], batched)
         return _run_chunk(fn, statics, shared, part)
 
-    if concrete and n_chunks > 1 and all(is_concrete(x) for x in jax.tree.leaves(shared)):
+    if concrete and n_chunks > 1 and shared_concrete:
         # the chunks at once, one per host thread on a CPU (`_threads`; each thread waits for
         # its chunk, so at most one chunk per thread is in flight)
         n_thr = _threads.workers(jax.devices()[:1])
