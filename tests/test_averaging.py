@@ -472,7 +472,7 @@ def test_maps_from_signs_equal_quadrature(paper, law, monkeypatch):
 
 @pytest.mark.slow
 def test_grouped_chunks_equal_one_call_per_chunk(paper, monkeypatch):
-    """A map of many chunks runs them a group to a call (`_common._run_group`, a loop over
+    """A map of many chunks runs them a group to a call (`_common._group_body`, a loop over
     the chunks inside one kernel); every value is that of one call per chunk, bit for bit.
     The group is made small here so that a small map has several groups (and padding)."""
     from jaxfric._averaging import _common
@@ -485,12 +485,16 @@ def test_grouped_chunks_equal_one_call_per_chunk(paper, monkeypatch):
 
     one_by_one = results()
     groups = []
-    run_group = _common._run_group
+    run_chunk = _common._run_chunk
+
+    def counted(fn, *a, grouped=False):
+        if grouped:
+            groups.append(fn.__name__)
+        return run_chunk(fn, *a, grouped=grouped)
+
     monkeypatch.setattr(_common, "_GROUP", 2)
     monkeypatch.setattr(_common, "_GROUP_FROM", 2)
-    monkeypatch.setattr(
-        _common, "_run_group", lambda fn, *a: groups.append(fn.__name__) or run_group(fn, *a)
-    )
+    monkeypatch.setattr(_common, "_run_chunk", counted)
     grouped = results()
     assert {"_scan_point", "_polish_point"} <= set(groups)
     assert len(grouped) == len(one_by_one) > 0

@@ -123,21 +123,6 @@ def _chunk_body(fn, statics, shared, batched):
 _chunk_kernel = eqx.filter_jit(_chunk_body)
 
 
-def _run_chunk(fn, statics, shared, batched):
-    """`_chunk_kernel(fn, statics, shared, batched)`, from an executable kept on disk (`_aot`)
-    where `fn` is a module-level function and `statics` plain values, so that a new process
-    neither traces nor lowers it."""
-    fname = _aot.function_name(fn)
-    name = None if fname is None else _aot.plain_name("averaging.map_points", fname, statics)
-    return _aot.call(
-        name,
-        lambda s, b: _chunk_body(fn, statics, s, b),
-        lambda s, b: _chunk_kernel(fn, statics, s, b),
-        shared,
-        batched,
-    )
-
-
 def _group_body(fn, statics, shared, stacked):
     """`_chunk_body` of every chunk of `stacked` (chunks on the leading axis), one after the
     other inside one kernel."""
@@ -147,20 +132,25 @@ def _group_body(fn, statics, shared, stacked):
 _group_kernel = eqx.filter_jit(_group_body)
 
 
-def _run_group(fn, statics, shared, stacked):
-    """`_run_chunk` of every chunk of `stacked`, in one call (`_group_body`)."""
+def _run_chunk(fn, statics, shared, batched, grouped=False):
+    """`_chunk_kernel(fn, statics, shared, batched)` (with `grouped`, `_group_kernel` of
+    chunks stacked on the leading axis of `batched`), from an executable kept on disk (`_aot`)
+    where `fn` is a module-level function and `statics` plain values, so that a new process
+    neither traces nor lowers it."""
+    body, kernel = (_group_body, _group_kernel) if grouped else (_chunk_body, _chunk_kernel)
     fname = _aot.function_name(fn)
-    name = None if fname is None else _aot.plain_name("averaging.map_groups", fname, statics)
+    kind = "averaging.map_groups" if grouped else "averaging.map_points"
+    name = None if fname is None else _aot.plain_name(kind, fname, statics)
     return _aot.call(
         name,
-        lambda s, b: _group_body(fn, statics, s, b),
-        lambda s, b: _group_kernel(fn, statics, s, b),
+        lambda s, b: body(fn, statics, s, b),
+        lambda s, b: kernel(fn, statics, s, b),
         shared,
-        stacked,
+        batched,
     )
 
 
-# A map of at least `_GROUP_FROM` chunks runs them `_GROUP` to a call (`_run_group`): a small
+# A map of at least `_GROUP_FROM` chunks runs them `_GROUP` to a call (`_group_body`): a small
 # chunk (Newton's polish of a large map gets 16 points, the chunk size whose values it must
 # equal) costs about as much to dispatch as to compute. The chunks' values are the same either
 # way (a test compares them bit for bit).
@@ -173,8 +163,9 @@ def map_points(fn, batched, shared=None, statics=(), *, cost=1, size=None):
 
     `batched` is a pytree whose leaves share a leading axis of `n` points; `fn` must be a
     module-level function (so the jitted chunk kernel is reused across calls) and `statics`
-    hashable. The last chunk is padded by repeating the last point. Returns the outputs with
-    leading axis `n`. `size` (points per chunk) overrides the size `chunk_size(n, cost)`.
+    hashable. The last chunk is padded by repeating the last point; a map of many chunks runs
+    them `_GROUP` to a call (the same values). Returns the outputs with leading axis `n`.
+    `size` (points per chunk) overrides the size `chunk_size(n, cost)`.
     """
     leaves = jax.tree.leaves(batched)
     n = int(leaves[0].shape[0])
@@ -205,7 +196,7 @@ def map_points(fn, batched, shared=None, statics=(), *, cost=1, size=None):
                 ),
                 batched,
             )
-            out = _run_group(fn, statics, shared, part)
+            out = _run_chunk(fn, statics, shared, part, grouped=True)
             return jax.tree.map(lambda x: np.asarray(x).reshape(-1, *x.shape[2:]), out)
         part = jax.tree.map(lambda x: x[i * size : (i + 1) * size], batched)
         return _run_chunk(fn, statics, shared, part)
