@@ -27,12 +27,20 @@ Workloads
   `tanh(w / 1e-3)`, on the same 5000 states over `t = 500`, final state only; compiled once in
   its own fresh process (no persistent cache), then run a second time in the same process.
 
+Each workload runs `--repeats` times (default 3; 1 with `--quick`), round-robin over the
+workloads so that every repeat meets the host at another moment; every repeat has a new empty
+cache folder. A measurement in the JSON is the combination of its repeats: every time is the
+median over the repeats of that time, every peak memory the largest, and the record keeps the
+repeats themselves (`repeats`) and the range of the outside wall time. A measurement with a
+failed repeat is failed.
+
 For every ratio the JSON stores the two measurements it divides. Machine, load averages at
 start and end, commit and versions are stored with the results. Timings on a loaded machine
 are noisy; compare ratios from one run.
 
     python benchmarks/bench_latency.py            # -> results/latency.json
     python benchmarks/bench_latency.py --quick    # small sizes -> results/latency_quick.json
+    python benchmarks/bench_latency.py --repeats 5
 """
 
 from __future__ import annotations
@@ -247,6 +255,50 @@ def workloads(quick, out_dir):
     return w, peer, n5, n20
 
 
+# times combined by their median over the repeats, memory by its maximum
+_TIME_FIELDS = (
+    "seconds_wall_outside",
+    "seconds_import",
+    "seconds_after_import",
+    "seconds_first_call",
+    "seconds_second_call",
+    "seconds_command",
+)
+_MEMORY_FIELDS = ("vm_hwm_mb", "hwm_above_baseline_mb", "rss_baseline_mb")
+
+
+def combine(runs):
+    """One measurement from the records of its repeats: the record of the repeat with the
+    median outside wall time, with every time replaced by its median over the repeats and
+    every memory figure by its maximum; the repeats are kept under `repeats`. Failed if any
+    repeat failed (the first failure's record)."""
+    runs = list(runs)
+    failed = [r for r in runs if r.get("error")]
+    if failed:
+        return {**failed[0], "repeats": runs, "n_repeats": len(runs)}
+    order = sorted(range(len(runs)), key=lambda i: runs[i]["seconds_wall_outside"])
+    out = dict(runs[order[(len(runs) - 1) // 2]])
+    for f in _TIME_FIELDS:
+        vals = [r[f] for r in runs if r.get(f) is not None]
+        if len(vals) == len(runs):
+            out[f] = _median(vals)
+    for f in _MEMORY_FIELDS:
+        vals = [r[f] for r in runs if r.get(f) is not None]
+        if len(vals) == len(runs):
+            out[f] = max(vals)
+    walls = [r["seconds_wall_outside"] for r in runs]
+    out["seconds_wall_outside_range"] = [min(walls), max(walls)]
+    out["n_repeats"] = len(runs)
+    out["repeats"] = runs
+    return out
+
+
+def _median(vals):
+    v = sorted(vals)
+    n = len(v)
+    return v[n // 2] if n % 2 else 0.5 * (v[n // 2 - 1] + v[n // 2])
+
+
 def ratio(results, num, den, field="seconds_wall_outside", den_field=None):
     """`results[num][field] / results[den][den_field or field]`, stored with both measurements
     whole (as every benchmark of this package stores its ratios); None if either child failed."""
@@ -272,7 +324,16 @@ def main():
         "--out", default=None, help="results JSON (default results/latency[_quick].json)"
     )
     ap.add_argument("--timeout", type=float, default=None, help="seconds per child")
+    ap.add_argument(
+        "--repeats",
+        type=int,
+        default=None,
+        help="fresh runs per workload and cache state (default 3; 1 with --quick)",
+    )
     args = ap.parse_args()
+    repeats = args.repeats or (1 if args.quick else 3)
+    if repeats < 1:
+        ap.error("--repeats must be >= 1")
     timeout = args.timeout or (600.0 if args.quick else 1800.0)
     out_path = args.out or os.path.join(
         HERE, "results", "latency_quick.json" if args.quick else "latency.json"
@@ -283,29 +344,41 @@ def main():
         "env": run_record(*DISTS),
         "measurements": {},
     }
+    result["repeats"] = repeats
     meas = result["measurements"]
+    runs: dict = {}
+
+    def report(key, r):
+        runs.setdefault(key, []).append(r)
+        if r.get("error"):
+            print(f"    error: {r['error'][-500:]}", flush=True)
+        else:
+            print(
+                f"    {r['seconds_wall_outside']:.2f} s wall, {r['vm_hwm_mb']:.0f} MB peak",
+                flush=True,
+            )
+
     with tempfile.TemporaryDirectory(prefix="jaxfric-latency-") as tmp:
         specs, peer, n5, n20 = workloads(args.quick, tmp)
-        for spec in specs:
-            cache = os.path.join(tmp, "cache-" + spec["name"])
-            env = {"JAXFRIC_CACHE_DIR": cache, "XDG_CACHE_HOME": os.path.join(tmp, "xdg")}
-            for state in ("empty", "warm"):
-                key = f"{spec['name']}/{state}_cache"
-                print(f"[{time.strftime('%H:%M:%S')}] {key} ...", flush=True)
-                r = run_child(spec, env, timeout)
-                r["cache_state"] = state
-                r["cache_entries_after"] = _cache_entries(cache)
-                meas[key] = r
-                if r.get("error"):
-                    print(f"    error: {r['error'][-500:]}", flush=True)
-                else:
+        for rep in range(repeats):
+            for spec in specs:
+                cache = os.path.join(tmp, f"cache-{spec['name']}-{rep}")
+                env = {"JAXFRIC_CACHE_DIR": cache, "XDG_CACHE_HOME": os.path.join(tmp, "xdg")}
+                for state in ("empty", "warm"):
+                    key = f"{spec['name']}/{state}_cache"
                     print(
-                        f"    {r['seconds_wall_outside']:.2f} s wall, {r['vm_hwm_mb']:.0f} MB peak",
+                        f"[{time.strftime('%H:%M:%S')}] {key} ({rep + 1}/{repeats}) ...",
                         flush=True,
                     )
-        key = f"{peer['name']}/no_cache"
-        print(f"[{time.strftime('%H:%M:%S')}] {key} ...", flush=True)
-        meas[key] = run_child(peer, {}, timeout)
+                    r = run_child(spec, env, timeout)
+                    r["cache_state"] = state
+                    r["cache_entries_after"] = _cache_entries(cache)
+                    report(key, r)
+            key = f"{peer['name']}/no_cache"
+            print(f"[{time.strftime('%H:%M:%S')}] {key} ({rep + 1}/{repeats}) ...", flush=True)
+            report(key, run_child(peer, {}, timeout))
+        for key, rs in runs.items():
+            meas[key] = combine(rs)
     finish_record(result["env"])
     b5, b20, pk = f"belt_{n5}", f"belt_{n20}", f"peer_diffrax_{n5}/no_cache"
     ratios = {

@@ -494,6 +494,14 @@ def _lat_target(name, sizes):
     return "-"
 
 
+def _wall(x):
+    """The outside wall time of a measurement, with the range over its repeats if several."""
+    rng = x.get("seconds_wall_outside_range")
+    if rng and x.get("n_repeats", 1) > 1:
+        return f"{g(x['seconds_wall_outside'])} ({g(rng[0])}-{g(rng[1])})"
+    return g(x["seconds_wall_outside"])
+
+
 def latency_block(r, name):
     L = run_header(r, name)
     meas, sizes = r["measurements"], r["sizes"]
@@ -503,6 +511,13 @@ def latency_block(r, name):
         "time for the call after `import jaxfric` (for a command, its whole run inside the process); "
         "peak = the child's VmHWM (for the map, in brackets, above the baseline after the "
         "import). Seconds and MB."
+        + (
+            f" Each time is the median over {r['repeats']} fresh runs (a new empty cache "
+            "folder for each), round-robin over the workloads, with the range of the wall "
+            "time in brackets; each peak is the largest of the runs."
+            if r.get("repeats", 1) > 1
+            else ""
+        )
     )
     L.append("")
     rows = []
@@ -518,7 +533,7 @@ def latency_block(r, name):
             rows.append(
                 [
                     f"{w} (peer: diffrax vmap Tsit5 + tanh, t = 500)",
-                    "failed" if p.get("error") else g(p["seconds_wall_outside"]),
+                    "failed" if p.get("error") else _wall(p),
                     "-" if p.get("error") else f"first call {g(p['seconds_first_call'])}",
                     "-",
                     "-" if p.get("error") else f"second call {g(p['seconds_second_call'])}",
@@ -538,7 +553,7 @@ def latency_block(r, name):
             peak = g(x["vm_hwm_mb"], 4)
             if w.startswith("fig9_map"):
                 peak += f" (+{g(x['hwm_above_baseline_mb'], 3)})"
-            return [g(x["seconds_wall_outside"]), after, peak]
+            return [_wall(x), after, peak]
 
         ce, cw = cells(e), cells(m)
         label = w + (" (command)" if "seconds_command" in e else "")
@@ -662,9 +677,12 @@ def summary_block(ri, ni, rb, nb, rl=None, nl=None):
                 rows.append(
                     [
                         f"`jaxfric {cmd}` in a fresh process"
-                        + (" (`--quick`)" if rl.get("mode") == "quick" and cmd == "demo" else ""),
-                        f"{g(e['seconds_wall_outside'])} s empty cache, "
-                        f"{g(w['seconds_wall_outside'])} s warm; peak "
+                        + (" (`--quick`)" if rl.get("mode") == "quick" and cmd == "demo" else "")
+                        + (
+                            f" (median of {rl['repeats']} runs)" if rl.get("repeats", 1) > 1 else ""
+                        ),
+                        f"{_wall(e)} s empty cache, "
+                        f"{_wall(w)} s warm; peak "
                         f"{g(max(e['vm_hwm_mb'], w['vm_hwm_mb']), 4)} MB",
                         "-",
                         "-",
