@@ -457,3 +457,29 @@ def test_stick_slip_first_section_amplitude():
     )
     assert max(sol.y[1]) < V0  # no stick before the section
     assert float(ss.section_amplitude) == pytest.approx(sol.y_events[0][0][0] - xs, abs=1e-9)
+
+
+def test_diagram_parts_on_threads_equal_the_direct_calls():
+    # numerical_bifurcation_diagram computes its stick-slip branch and its averaged data on
+    # threads of their own beside the sliding branches: the same values as the direct calls
+    osc = _paper(0.04)
+    lo, hi = 0.037, 0.05
+    bd = jf.numerical_bifurcation_diagram(osc, "D", (lo, hi), n=5, n_starts=0)
+    ssb = jf.stick_slip_branch(osc, "D", jnp.linspace(lo, hi, 5), max_time=400.0)
+    av = jf.averaged_bifurcation_diagram(osc, "D", jnp.asarray(np.linspace(lo, hi, 201)))
+    for got, want in ((bd.stick_slip, ssb), (bd.averaged, av)):
+        g, w = jax.tree.leaves(got), jax.tree.leaves(want)
+        assert len(g) == len(w) > 0
+        for a, b in zip(g, w):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_diagram_error_in_a_threaded_part_is_raised(monkeypatch):
+    import jaxfric._orbits._diagram as dg
+
+    def broken(*a, **k):
+        raise RuntimeError("stick-slip branch failed")
+
+    monkeypatch.setattr(dg, "stick_slip_branch", broken)
+    with pytest.raises(RuntimeError, match="stick-slip branch failed"):
+        jf.numerical_bifurcation_diagram(_paper(0.04), "D", (0.037, 0.05), n=3, n_starts=0)

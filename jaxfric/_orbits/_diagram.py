@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
@@ -29,6 +31,47 @@ def _averaged(osc, name, grid):
         return averaged_bifurcation_diagram(osc, name, jnp.asarray(grid))
     except ValueError:
         return None
+
+
+def _sliding_branches(osc, name, lo, hi, amplitude_range, n_starts, dt_, solver, ds, max_points):
+    """The sliding-cycle branches: cycles searched at `n_starts` values, each new one
+    continued both ways inside `(lo, hi)`."""
+    branches = []
+    starts = np.linspace(lo, hi, int(n_starts) + 2)[1:-1] if n_starts > 0 else []
+    for p in starts:
+        o = _osc_at(osc, name, float(p))
+        for cyc in find_limit_cycles(o, amplitude_range, dt=dt_, solver=solver):
+            A = float(cyc.section_amplitude)
+            known = False
+            for b in branches:
+                P, AA = np.asarray(b.parameter), np.asarray(b.section_amplitude)
+                if P.size >= 2 and np.min(P) <= p <= np.max(P):
+                    if np.min(np.hypot((P - p) / (hi - lo), AA - A)) < 0.05:
+                        known = True
+            if known:
+                continue
+            two = []
+            for direction in (1, -1):
+                try:
+                    two.append(
+                        continue_cycles(
+                            o,
+                            name,
+                            amplitude=A,
+                            parameter_range=(lo, hi),
+                            direction=direction,
+                            ds=ds,
+                            max_points=max_points,
+                            dt=dt_,
+                            solver=solver,
+                        )
+                    )
+                except ValueError:
+                    pass
+            if len(two) == 2:
+                branches.append(_join(two[1], two[0]))
+            branches.extend(two if len(two) == 1 else [])
+    return branches
 
 
 @renamed_kwargs(amplitudes="amplitude_range")
@@ -79,45 +122,30 @@ def numerical_bifurcation_diagram(
     grid = np.linspace(lo, hi, int(n))
     if amplitude_range is None:
         amplitude_range = (0.005, float(np.asarray(osc.V0)))
-    branches = []
-    starts = np.linspace(lo, hi, int(n_starts) + 2)[1:-1] if n_starts > 0 else []
-    for p in starts:
-        o = _osc_at(osc, name, float(p))
-        for cyc in find_limit_cycles(o, amplitude_range, dt=dt_, solver=solver):
-            A = float(cyc.section_amplitude)
-            known = False
-            for b in branches:
-                P, AA = np.asarray(b.parameter), np.asarray(b.section_amplitude)
-                if P.size >= 2 and np.min(P) <= p <= np.max(P):
-                    if np.min(np.hypot((P - p) / (hi - lo), AA - A)) < 0.05:
-                        known = True
-            if known:
-                continue
-            two = []
-            for direction in (1, -1):
-                try:
-                    two.append(
-                        continue_cycles(
-                            o,
-                            name,
-                            amplitude=A,
-                            parameter_range=(lo, hi),
-                            direction=direction,
-                            ds=ds,
-                            max_points=max_points,
-                            dt=dt_,
-                            solver=solver,
-                        )
-                    )
-                except ValueError:
-                    pass
-            if len(two) == 2:
-                branches.append(_join(two[1], two[0]))
-            branches.extend(two if len(two) == 1 else [])
-    ssb = stick_slip_branch(
-        osc, name, jnp.asarray(grid), dt=dt_, solver=solver, max_time=stick_slip_max_time
-    )
-    averaged = _averaged(osc, name, np.linspace(lo, hi, max(4 * int(n), 201)))
+    # The stick-slip branch and the averaged prediction do not depend on the sliding
+    # branches: they run on threads of their own while this thread continues the branches
+    # (XLA compiles and runs without the GIL, so their kernels compile meanwhile).
+    with ThreadPoolExecutor(2, thread_name_prefix="jaxfric-diagram") as pool:
+        f_ssb = pool.submit(
+            stick_slip_branch,
+            osc,
+            name,
+            jnp.asarray(grid),
+            dt=dt_,
+            solver=solver,
+            max_time=stick_slip_max_time,
+        )
+        f_av = pool.submit(_averaged, osc, name, np.linspace(lo, hi, max(4 * int(n), 201)))
+        try:
+            branches = _sliding_branches(
+                osc, name, lo, hi, amplitude_range, n_starts, dt_, solver, ds, max_points
+            )
+        finally:
+            # after an error here, the other parts are not waited for longer than they run
+            f_ssb.cancel()
+            f_av.cancel()
+        ssb = f_ssb.result()
+        averaged = f_av.result()
     K1 = np.array([float(_extended_damping(plain(_osc_at(osc, name, float(p))))) for p in grid])
     border = np.nan
     for i in range(len(grid) - 1):
