@@ -96,7 +96,8 @@ def numerical_bifurcation_diagram(
     values spread over the range; each new cycle is continued both ways
     ([`jaxfric.continue_cycles`][]) inside the range. The stick-slip branch
     ([`jaxfric.stick_slip_branch`][]) and, when `jaxfric.averaging` is available, the averaged
-    amplitudes are evaluated on an `n`-point grid.
+    amplitudes are evaluated on an `n`-point grid. These two parts run on threads of their own
+    while the sliding branches are continued (the same values as one after the other).
 
     **Arguments:**
 
