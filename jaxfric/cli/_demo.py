@@ -141,14 +141,14 @@ def _run(args, osc, spec, quick, names, out, prov, summary, steps, submit, t_sta
     # ------------------------------------------------------------ analysis
     # the work, longest first, submitted before this thread prints the oscillator (the
     # bifurcation diagram shares kernels with the cycle searches; JAX compiles a kernel wanted
-    # by two threads at once only once)
+    # by two threads at once only once); the Hopf border in D is a closed form
+    border = _f(jf.hopf_border(osc, "D"))
+    if np.isfinite(border) and border > 0:
+        lo, hi = (1.007 * border, 1.37 * border) if quick else (1.002 * border, 1.64 * border)
+    else:
+        lo, hi = 0.5 * D_map, 1.5 * D_map
 
     def bifurcation():
-        border = _f(jf.hopf_border(osc, "D"))
-        if np.isfinite(border) and border > 0:
-            lo, hi = (1.007 * border, 1.37 * border) if quick else (1.002 * border, 1.64 * border)
-        else:
-            lo, hi = 0.5 * D_map, 1.5 * D_map
         bd = jf.numerical_bifurcation_diagram(osc, "D", (lo, hi), n=9 if quick else 31)
         return bd, jf.to_dataset(bd, osc=osc, **prov)
 
@@ -216,7 +216,6 @@ def _run(args, osc, spec, quick, names, out, prov, summary, steps, submit, t_sta
     _print_oscillator(s)
     summary["oscillator"] = s
     summary["specification"] = o.spec_record(spec)
-    border = _f(jf.hopf_border(osc, "D"))
 
     av = f_av.result()
     print("== First-order averaging (sections 3.1-3.2) ==")
