@@ -500,6 +500,21 @@ def test_importing_jaxfric_plot_keeps_the_backend():
     assert r.returncode == 0, r.stderr
 
 
+def test_the_command_line_loads_matplotlib_only_to_draw():
+    # `jaxfric --help`, and any command before it draws, starts without matplotlib's import
+    code = "import sys, jaxfric.cli; assert 'matplotlib' not in sys.modules, 'imported'"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    code = (
+        "import jaxfric.cli._options as o; import matplotlib; "
+        "plt = o.pyplot(); assert matplotlib.get_backend().lower() == 'agg'; "
+        "jp = o.plotting(); assert jp.__name__ == 'jaxfric.plot'"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "MPLBACKEND"}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr
+
+
 def test_plot_functions_take_ax_and_return_fig_and_ax():
     import matplotlib.pyplot as plt
 

@@ -14,7 +14,6 @@ import shlex
 import sys
 
 import jax
-import matplotlib
 
 import jaxfric as jf
 
@@ -48,7 +47,6 @@ def build_parser() -> argparse.ArgumentParser:
 def _prepare_runtime(args) -> None:
     # The CLI is an application: float64, and figures only ever go to files.
     jax.config.update("jax_enable_x64", True)
-    matplotlib.use("Agg")  # fine after pyplot's import: no figure exists yet
     off = os.environ.get("JAXFRIC_NO_CACHE", "").strip().lower() in ("1", "true", "yes", "on")
     if getattr(args, "no_cache", False) or off:
         _options.log.debug("compilation cache off")

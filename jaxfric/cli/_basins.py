@@ -17,7 +17,6 @@ import jax
 import numpy as np
 
 import jaxfric as jf
-import jaxfric.plot as jp
 from jaxfric._basins._codes import label_name
 
 from . import _options as o
@@ -205,6 +204,7 @@ def summary(bm, spec, args) -> dict:
 
 
 def figure(args, bm, osc):
+    jp = o.plotting()
     fig, ax = jp.basin_map_figure(bm)
     if osc.scales is not None:
         jp.physical_axes(ax, osc)

@@ -14,7 +14,6 @@ import csv
 import numpy as np
 
 import jaxfric as jf
-import jaxfric.plot as jp
 
 from . import _options as o
 
@@ -127,6 +126,7 @@ def run(args) -> int:
     data["command"] = args.command_line
     data["jaxfric_version"] = jf.__version__
     src = ", ".join(spec["sources"])
+    jp = o.plotting()
     fig, ax = jp.numerical_bifurcation_figure(bd, title=f"{src}: bifurcation diagram in {name}")
     if osc.scales is not None:
         jp.physical_parameter_axis(ax, osc, name)

@@ -11,11 +11,9 @@ from concurrent.futures import ThreadPoolExecutor
 
 import equinox as eqx
 import jax.numpy as jnp
-import matplotlib.pyplot as plt
 import numpy as np
 
 import jaxfric as jf
-import jaxfric.plot as jp
 from jaxfric._basins._codes import label_name
 from jaxfric._threads import host_cores
 
@@ -209,6 +207,8 @@ def _run(args, osc, spec, quick, names, out, prov, summary, steps, submit, t_sta
         return smap, jf.to_dataset(smap, osc=osc, **prov)
 
     f_smap = submit(stability_map)
+    # the plotting modules load here, while the workers trace and compile
+    plt, jp = o.pyplot(), o.plotting()
 
     # ------------------------------------------------------------ the results, in order
     print(f"== The oscillator ({', '.join(spec['sources'])}) ==")

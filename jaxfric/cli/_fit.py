@@ -16,7 +16,6 @@ import warnings
 import numpy as np
 
 import jaxfric as jf
-import jaxfric.plot as jplot
 
 from . import _options as o
 
@@ -264,6 +263,7 @@ def run(args) -> int:
             if comparison
             else ()
         )
+        jplot = o.plotting()
         fig, _ = jplot.fit_figure(fit, w, mu, others=others)
         if args.figure is not None:
             paths.append(jplot.save_figure(fig, args.figure, dpi=args.dpi))

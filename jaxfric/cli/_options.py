@@ -20,7 +20,6 @@ import sys
 import time
 import tomllib
 
-import matplotlib.pyplot as plt
 from tqdm import tqdm
 
 import jaxfric as jf
@@ -28,6 +27,26 @@ from jaxfric import _io
 
 
 log = logging.getLogger("jaxfric")
+
+
+def pyplot():
+    """`matplotlib.pyplot` on the Agg backend (the commands only write figures to files).
+    Imported where a command first draws: the import is a good part of a command's start."""
+    import matplotlib
+
+    matplotlib.use("Agg")  # fine after pyplot's import as long as no figure exists yet
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plotting():
+    """`jaxfric.plot`, with pyplot on the Agg backend (see `pyplot`)."""
+    pyplot()
+    import jaxfric.plot
+
+    return jaxfric.plot
+
 
 UNITS = {
     "m": "kg",
@@ -494,7 +513,7 @@ class Outputs:
     def figure(self, fig, name: str) -> str:
         p = self.path(name)
         fig.savefig(p, dpi=self.args.dpi)
-        plt.close(fig)
+        pyplot().close(fig)
         os.chmod(p, 0o666 & ~_io._umask())
         return p
 

@@ -10,7 +10,6 @@ import jax
 import numpy as np
 
 import jaxfric as jf
-import jaxfric.plot as jp
 from jaxfric._basins._codes import label_name
 
 from . import _basins, _options as o
@@ -127,6 +126,7 @@ def run(args) -> int:
         "command": args.command_line,
         "jaxfric_version": jf.__version__,
     }
+    jp = o.plotting()
     fig, ax = jp.basin_sweep_figure(sw)
     if osc.scales is not None:
         jp.physical_parameter_axis(ax, osc, name)
