@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import os
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -270,44 +270,64 @@ def _run(args, osc, spec, quick, names, out, prov, summary, steps, submit, t_sta
     steps.update(1)
 
     # ------------------------------------------------------------ figures
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6), layout="constrained")
-    for ax, oo, f in zip(axes, (osc03, osc), f_sol):
-        jp.phase_portrait_figure(oo, f.result(), ax=ax)
-    if osc.scales is not None:
-        jp.physical_axes(axes[1], osc)
-    summary["figures"]["phase_portraits"] = out.figure(fig, names["phase_portraits"])
-    steps.update(1)
+    # each figure is drawn as soon as its data is there (this thread is idle otherwise while
+    # the workers finish); the summary keeps the order of the sequential demo
+    summary["figures"] = dict.fromkeys(names)
+    summary["data"] = dict.fromkeys(("basin_map", "bifurcation", "stability_map"))
 
-    bm, bm_ds = f_bm.result()
-    fr = {label_name(k): v for k, v in bm.fractions.items()}
-    summary["basins"] = {
-        "grid": [n, n],
-        "fractions": fr,
-        "min_disturbance": float(bm.min_disturbance),
-    }
-    # the averaged cycles drawn are the ones printed above (on the sliding branch A < V0, the
-    # only ones drawn, the sliding reading is the default method's integral)
-    fig, ax = jp.basin_map_figure(bm, averaged=av)
-    if osc.scales is not None:
-        jp.physical_axes(ax, osc)
-    summary["figures"]["basin_map"] = out.figure(fig, names["basin_map"])
-    summary["data"]["basin_map"] = out.netcdf(bm_ds, "basin_map.nc")
-    steps.update(1)
+    def draw_portraits():
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4.6), layout="constrained")
+        for ax, oo, f in zip(axes, (osc03, osc), f_sol):
+            jp.phase_portrait_figure(oo, f.result(), ax=ax)
+        if osc.scales is not None:
+            jp.physical_axes(axes[1], osc)
+        summary["figures"]["phase_portraits"] = out.figure(fig, names["phase_portraits"])
 
-    # bifurcation diagram in D (numerical branches + averaged prediction)
-    bd, bd_ds = f_bd.result()
-    fig, ax = jp.numerical_bifurcation_figure(bd)
-    if osc.scales is not None:
-        jp.physical_parameter_axis(ax, osc, "D")
-    summary["figures"]["bifurcation"] = out.figure(fig, names["bifurcation"])
-    summary["data"]["bifurcation"] = out.netcdf(bd_ds, "bifurcation_D.nc")
-    steps.update(1)
+    def draw_basins():
+        bm, bm_ds = f_bm.result()
+        fr = {label_name(k): v for k, v in bm.fractions.items()}
+        summary["basins"] = {
+            "grid": [n, n],
+            "fractions": fr,
+            "min_disturbance": float(bm.min_disturbance),
+        }
+        # the averaged cycles drawn are the ones printed above (on the sliding branch A < V0,
+        # the only ones drawn, the sliding reading is the default method's integral)
+        fig, ax = jp.basin_map_figure(bm, averaged=av)
+        if osc.scales is not None:
+            jp.physical_axes(ax, osc)
+        summary["figures"]["basin_map"] = out.figure(fig, names["basin_map"])
+        summary["data"]["basin_map"] = out.netcdf(bm_ds, "basin_map.nc")
 
-    smap, smap_ds = f_smap.result()
-    fig, _ = jp.stability_map_figure(smap)
-    summary["figures"]["D_alpha_map"] = out.figure(fig, names["D_alpha_map"])
-    summary["data"]["stability_map"] = out.netcdf(smap_ds, "stability_map.nc")
-    steps.update(1)
+    def draw_bifurcation():
+        # bifurcation diagram in D (numerical branches + averaged prediction)
+        bd, bd_ds = f_bd.result()
+        fig, ax = jp.numerical_bifurcation_figure(bd)
+        if osc.scales is not None:
+            jp.physical_parameter_axis(ax, osc, "D")
+        summary["figures"]["bifurcation"] = out.figure(fig, names["bifurcation"])
+        summary["data"]["bifurcation"] = out.netcdf(bd_ds, "bifurcation_D.nc")
+
+    def draw_stability_map():
+        smap, smap_ds = f_smap.result()
+        fig, _ = jp.stability_map_figure(smap)
+        summary["figures"]["D_alpha_map"] = out.figure(fig, names["D_alpha_map"])
+        summary["data"]["stability_map"] = out.netcdf(smap_ds, "stability_map.nc")
+
+    jobs = [
+        (tuple(f_sol), draw_portraits),
+        ((f_bm,), draw_basins),
+        ((f_bd,), draw_bifurcation),
+        ((f_smap,), draw_stability_map),
+    ]
+    while jobs:
+        # (only what is still running: a finished future would make `wait` return at once)
+        wait({f for needs, _ in jobs for f in needs if not f.done()}, return_when=FIRST_COMPLETED)
+        ready = [job for job in jobs if all(f.done() for f in job[0])]
+        for job in ready:
+            job[1]()
+            jobs.remove(job)
+            steps.update(1)
     steps.close()
 
     summary["elapsed_seconds"] = time.perf_counter() - t_start
