@@ -445,12 +445,20 @@ def test_function_level_import_scan_finds_one():
     assert _function_level_imports(ast.parse(src)) == [(2, ".."), (3, "jaxfric.plot")]
 
 
+# the one allowed: the command line loads `jaxfric.plot` (and with it matplotlib) only where a
+# command draws, which keeps matplotlib's import out of every command's start
+_LAZY_IMPORTS = {("jaxfric/cli/_options.py", "jaxfric.plot")}
+
+
 def test_no_function_level_imports_of_the_package():
     found = []
     for path in sorted(PACKAGE.rglob("*.py")):
         tree = ast.parse(path.read_text(), filename=str(path))
+        rel = str(path.relative_to(ROOT))
         found += [
-            f"{path.relative_to(ROOT)}:{line}: {mod}" for line, mod in _function_level_imports(tree)
+            f"{rel}:{line}: {mod}"
+            for line, mod in _function_level_imports(tree)
+            if (rel, mod) not in _LAZY_IMPORTS
         ]
     assert not found, found
 

@@ -193,6 +193,27 @@ def test_builtin_tableaus_are_consistent(name):
         assert abs(math.fsum(row) - ci) < 1e-14
 
 
+@pytest.mark.parametrize("name, solver", [("dopri8", "Dopri8"), ("tsit5", "Tsit5")])
+def test_literal_tableaus_equal_diffrax(name, solver):
+    # jaxfric keeps these two tableaus as literals; they are diffrax's, float for float
+    import diffrax
+
+    ref = getattr(diffrax, solver).tableau
+    tab = SOLVERS[name]
+    assert tab.c == (0.0, *(float(x) for x in np.asarray(ref.c)))
+    assert tab.a == ((), *(tuple(float(x) for x in np.asarray(row)) for row in ref.a_lower))
+    assert tab.b == tuple(float(x) for x in np.asarray(ref.b_sol))
+
+
+def test_importing_jaxfric_does_not_import_diffrax():
+    import subprocess
+    import sys
+
+    code = "import sys, jaxfric; assert 'diffrax' not in sys.modules"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+
+
 def test_consistent_custom_tableaus_accepted_as_lists():
     tab = jf.ButcherTableau(
         name="kutta3", order=3, c=[0, 0.5, 1], a=[[], [0.5], [-1, 2]], b=np.array([1, 4, 1]) / 6

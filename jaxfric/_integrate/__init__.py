@@ -11,7 +11,7 @@ with stick ($w = 0$, $\xi' = V_0$) while $|\xi + 2 D V_0| \le \mu(0)$.
 ## Files
 
 - `_tableau`: `ButcherTableau` and the schemes `RK4`, `DP5`, `TSIT5`, `DOP853` (order 8,
-  from diffrax's `Dopri8`), `SOLVERS`, `get_solver`, the SoA RK step `_rk`.
+  diffrax's `Dopri8` tableau as literals), `SOLVERS`, `get_solver`, the SoA RK step `_rk`.
 - `_field`: the slip vector field step `rk_step` and the smoothed sign `smooth_sign`.
 - `_lanes`: `LaneState` (structure of arrays, one entry per lane), `init_lanes`,
   `resume`, `where_lanes`, mode / stop / event codes, the per-lane (Kahan) clock.
