@@ -117,7 +117,8 @@ def run(args) -> int:
     steps = o.bar(args, 6, "demo", unit="step")
     # The analyses below are independent of each other: they run on worker threads (XLA
     # compiles and runs without the GIL, so one analysis compiles while another runs), and
-    # this thread prints, draws and writes their results in the order of the sequential demo.
+    # this thread prints their results in the order of the sequential demo and draws each figure
+    # as soon as its analysis is done.
     futures = []
     with ThreadPoolExecutor(_workers(), thread_name_prefix="jaxfric-demo") as pool:
 
